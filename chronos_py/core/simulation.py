@@ -1,0 +1,104 @@
+"""Batched group simulation: B Kuramoto groups, optionally with an avatar and reaction delays.
+
+Humans are nodes 0..n_h-1, the avatar (when a controller is given) is node n_h. Per step k:
+natural frequencies omega_h(k) come from a frequency source; the controller reads the current
+phases and returns omega_a(k+1) (used in this very step, as the original); the phases advance by
+forward Euler. With reaction delays, human i perceives every other node ``delay_steps[i]`` steps
+late (the avatar perceives current phases).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from .angles import wrap
+from .kuramoto import coupling_term, delayed_coupling_term
+from .order import order_parameter
+
+
+@dataclass
+class SimulationResult:
+    """Outputs of :func:`simulate_group`. Samples are k = 0..n_steps (the initial state included)."""
+
+    dt: float
+    n_humans: int
+    has_avatar: bool
+    mean_r_net: np.ndarray  # (B,)
+    mean_r_tot: np.ndarray  # (B,)
+    theta: np.ndarray | None = None  # (S, B, n) every ``store_every`` steps
+    omega_a: np.ndarray | None = None  # (S, B)
+    r_net: np.ndarray | None = None  # (S, B)
+    r_tot: np.ndarray | None = None  # (S, B)
+
+
+def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int], np.ndarray],
+                   n_steps: int, dt: float, controller=None, avatar_observes: np.ndarray | None = None,
+                   delay_steps: np.ndarray | None = None, store: bool = False,
+                   store_every: int = 1) -> SimulationResult:
+    """Simulate B groups for ``n_steps`` Euler steps of ``dt`` seconds.
+
+    K: (n, n) per-edge gains (from :func:`coupling_matrix`), n = n_h (+ 1 with an avatar).
+    theta0: (B, n) initial phases. frequencies(k) -> (B, n_h) natural frequencies at step k.
+    controller: an avatar controller (see :mod:`avatars`) or None. avatar_observes: (n,) bool of the
+    nodes the avatar observes (default: the ones it is coupled to, K[-1] > 0, else all humans).
+    delay_steps: (n_h,) int reaction delay of each human in steps.
+    """
+    theta = wrap(np.array(theta0, dtype=float))
+    B, n = theta.shape
+    has_avatar = controller is not None
+    n_h = n - 1 if has_avatar else n
+    mask_h = np.zeros(n, dtype=bool)
+    mask_h[:n_h] = True
+    if has_avatar:
+        controller.reset(B)
+        if avatar_observes is None:
+            avatar_observes = K[-1] > 0
+            if not avatar_observes.any():
+                avatar_observes = mask_h.copy()
+        avatar_observes = np.asarray(avatar_observes, dtype=bool)
+    delays = None
+    if delay_steps is not None and np.any(np.asarray(delay_steps) > 0):
+        delays = np.zeros(n, dtype=np.int64)
+        delays[:n_h] = np.asarray(delay_steps, dtype=np.int64)
+        hist_len = int(delays.max()) + 1
+        hist = np.repeat(theta[None], hist_len, axis=0)  # ring buffer of past phases
+
+    sum_net = order_parameter(theta, mask_h).copy()
+    sum_tot = order_parameter(theta).copy()
+    S = n_steps // store_every + 1
+    th_store = np.empty((S, B, n)) if store else None
+    om_store = np.empty((S, B)) if store and has_avatar else None
+    if store:
+        th_store[0] = theta
+        if has_avatar:
+            om_store[0] = controller.omega_a
+    omega = np.empty((B, n))
+    for k in range(n_steps):
+        omega[:, :n_h] = frequencies(k)
+        if has_avatar:
+            omega[:, n_h] = controller.step(theta, avatar_observes, dt)
+        if delays is None:
+            coupling = coupling_term(theta, K)
+        else:
+            seen = hist[(k - delays) % hist_len]  # (n, B, n): what node i perceives
+            seen[-1] = theta if has_avatar else seen[-1]
+            coupling = delayed_coupling_term(theta, seen, K)
+        theta = wrap(theta + dt * (omega + coupling))
+        if delays is not None:
+            hist[(k + 1) % hist_len] = theta
+        sum_net += order_parameter(theta, mask_h)
+        sum_tot += order_parameter(theta)
+        if store and (k + 1) % store_every == 0:
+            s = (k + 1) // store_every
+            th_store[s] = theta
+            if has_avatar:
+                om_store[s] = controller.omega_a
+    res = SimulationResult(dt, n_h, has_avatar, sum_net / (n_steps + 1), sum_tot / (n_steps + 1))
+    if store:
+        res.theta, res.omega_a = th_store, om_store
+        res.r_net = order_parameter(th_store, mask_h)
+        res.r_tot = order_parameter(th_store)
+    return res

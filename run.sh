@@ -1,0 +1,48 @@
+#!/usr/bin/env bash
+# One entry point that sets itself up on a fresh machine.
+#   ./run.sh demo    headless demo session (synthetic humans, embedded router)
+#   ./run.sh test    the test suite
+#   ./run.sh setup   only create/update the virtual environment (.venv)
+# Any other arguments after the verb are passed on.
+set -euo pipefail
+cd "$(dirname "$0")"
+VENV="${CHRONOS_VENV:-.venv}"
+PY="$VENV/bin/python"
+
+setup() {
+    if [ ! -x "$PY" ]; then
+        python3 -m venv "$VENV"
+    fi
+    # Reinstall only when the project definition changed.
+    local want have
+    want=$(sha256sum pyproject.toml | cut -d' ' -f1)
+    have=$(cat "$VENV/.install-stamp" 2>/dev/null || true)
+    if [ "$want" != "$have" ]; then
+        "$PY" -m pip install --quiet --upgrade pip
+        # torch is pinned in pyproject (2.13.0); on this kind of machine pip takes the CPU wheel from disk.
+        "$PY" -m pip install --quiet -e ".[all]"
+        echo "$want" > "$VENV/.install-stamp"
+    fi
+}
+
+verb="${1:-demo}"
+shift || true
+setup
+case "$verb" in
+    setup) ;;
+    demo)
+        if "$VENV/bin/chronos-server" --help >/dev/null 2>&1; then
+            exec "$VENV/bin/chronos-server" --protocol demo.yaml --synthetic 5 \
+                --listen tcp/127.0.0.1:0 --record recordings "$@"
+        else
+            exec "$VENV/bin/chronos-sim" theorem --json --omega1 4.6 --omega2 3.4 --c 0.5 "$@"
+        fi
+        ;;
+    test)
+        exec "$PY" -m pytest -q "$@"
+        ;;
+    *)
+        echo "usage: ./run.sh [demo|test|setup] [args...]" >&2
+        exit 2
+        ;;
+esac
