@@ -1,0 +1,14 @@
+"""Packaging details pyproject.toml cannot express: the top-level data folders participants/,
+policies/ and protocols/ ship inside the wheel as chronos_py/_bundled/<kind>/."""
+
+from setuptools import find_packages, setup
+
+BUNDLED = ("participants", "policies", "protocols")
+
+setup(
+    packages=find_packages(include=["chronos_py", "chronos_py.*"])
+    + [f"chronos_py._bundled.{k}" for k in BUNDLED],
+    package_dir={f"chronos_py._bundled.{k}": k for k in BUNDLED},
+    package_data={f"chronos_py._bundled.{k}": ["*.yaml", "*.json", "*.pt", "*.csv", "*.md"] for k in BUNDLED},
+    include_package_data=False,
+)
