@@ -1,0 +1,95 @@
+"""Export a trained Q network as a TorchScript file plus its ``<name>.json`` metadata.
+
+The contract (see :mod:`chronos_py.policy.kinds`): the scripted module maps float32 (B, input_dim)
+to (B, 11) Q-values for ``ACTIONS`` in order. The metadata JSON beside it holds the kind, the input
+contract, the action list, dt (s), omega bounds (rad/s), coupling normalization, the full training
+config, the seed, the git commit, and an evaluation summary (may be filled in later by
+:func:`update_metadata`).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import warnings
+from pathlib import Path
+
+import torch
+
+from chronos_py.core.avatars import ACTIONS
+
+from .kinds import INPUT_CONTRACTS, KIND_PAPER
+
+METADATA_VERSION = 1
+
+
+def metadata_path(policy_path: str | Path) -> Path:
+    """``<name>.json`` beside ``<name>.pt``."""
+    return Path(policy_path).with_suffix(".json")
+
+
+def git_commit(cwd: str | Path | None = None) -> str:
+    """The current git commit (with ``-dirty`` when the tree has changes), or ``unknown``."""
+    try:
+        here = Path(cwd) if cwd else Path(__file__).resolve().parent
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                             check=True, timeout=10).stdout.strip()
+        return sha or "unknown"
+    except Exception:  # noqa: BLE001 - no git, not a checkout: record that honestly
+        return "unknown"
+
+
+def script_module(module: torch.nn.Module) -> torch.jit.ScriptModule:
+    """``torch.jit.script`` with torch's TorchScript deprecation warnings filtered."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=".*TorchScript.*")
+        warnings.filterwarnings("ignore", message=".*torch.jit.*")
+        warnings.filterwarnings("ignore", category=DeprecationWarning)
+        return torch.jit.script(module.eval())
+
+
+def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],
+                   normalization: str, training_config: dict, seed: int, name: str,
+                   input_contract: dict | None = None, evaluation: dict | None = None,
+                   training_summary: dict | None = None, commit: str | None = None) -> dict:
+    contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
+    contract.update(input_contract or {})
+    return {
+        "metadata_version": METADATA_VERSION,
+        "name": name,
+        "kind": kind,
+        "input_contract": contract,
+        "actions": [float(a) for a in ACTIONS],
+        "dt": float(dt),
+        "omega_bounds": [float(omega_bounds[0]), float(omega_bounds[1])],
+        "coupling_normalization": normalization,
+        "seed": int(seed),
+        "git_commit": commit or git_commit(),
+        "training_config": training_config,
+        "training_summary": training_summary or {},
+        "evaluation": evaluation,
+    }
+
+
+def save_policy(module: torch.nn.Module, path: str | Path, metadata: dict) -> tuple[Path, Path]:
+    """Script ``module`` and write ``path`` (.pt) and its metadata JSON. Returns both paths."""
+    path = Path(path)
+    if path.suffix != ".pt":
+        raise ValueError(f"policy file must end in .pt, got {path.name!r}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scripted = script_module(module)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        scripted.save(str(path))
+    meta_path = metadata_path(path)
+    meta_path.write_text(json.dumps(metadata, indent=2, sort_keys=False) + "\n")
+    return path, meta_path
+
+
+def update_metadata(path: str | Path, **fields) -> dict:
+    """Merge ``fields`` into the metadata JSON beside ``path`` and rewrite it."""
+    mp = metadata_path(path)
+    meta = json.loads(mp.read_text())
+    meta.update(fields)
+    mp.write_text(json.dumps(meta, indent=2) + "\n")
+    return meta

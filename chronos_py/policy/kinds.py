@@ -1,0 +1,125 @@
+"""Policy kinds: the input contract of each TorchScript policy, and its controller.
+
+A *kind* names what the TorchScript module's input tensor means. Every kind maps a float32
+tensor (B, input_dim) to (B, 11) Q-values for the actions Delta omega = -0.5, -0.4, ..., 0.5 (rad/s)
+in that order; the avatar applies ``omega_a <- clip(omega_a + ACTIONS[argmax Q], *omega_bounds)``.
+
+``ca_dqn_v1`` (the paper's contract): input (B, 3) = [arg q_a (rad, (-pi, pi]), 1 - |q_a| (in [0, 1]),
+omega_a (rad/s, the frequency *before* this step's update)], raw (no scaling), with
+q_a = mean over the avatar's observed human neighbours j of e^{i(theta_a - theta_j)}.
+
+``ca_dqn_hist_v1`` (delay-robust, issue 10): input (B, 3 * H) = the ``ca_dqn_v1`` state of the
+current step followed by the states of the H - 1 previous *decision points*, spaced
+``history_stride`` steps apart (oldest last): [xi(k), xi(k - s), ..., xi(k - (H-1) s)]. Before enough
+steps have passed the missing entries repeat the oldest available state. ``H`` and ``s`` are in
+the metadata (``input_contract.history_length``, ``input_contract.history_stride``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from chronos_py.core.avatars import (ACTIONS, OMEGA_BOUNDS, CAController, QFunction, apply_action,
+                                     ca_observation, greedy_actions)
+
+KIND_PAPER = "ca_dqn_v1"
+KIND_HISTORY = "ca_dqn_hist_v1"
+KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
+
+INPUT_CONTRACTS: dict[str, str] = {
+    KIND_PAPER: "float32 (B, 3) = [arg q_a (rad), 1 - |q_a|, omega_a (rad/s)], raw; "
+                "q_a = mean_j exp(i(theta_a - theta_j)) over the avatar's observed humans; "
+                "output (B, 11) Q-values for actions in order",
+    KIND_HISTORY: "float32 (B, 3*H) = [xi(k), xi(k-s), ..., xi(k-(H-1)s)], each xi as ca_dqn_v1, "
+                  "missing history repeats the oldest available; output (B, 11) Q-values",
+}
+
+
+def input_dim(kind: str, contract: dict | None = None) -> int:
+    """Number of input features of a policy of ``kind`` (``contract``: its metadata input_contract)."""
+    if kind == KIND_PAPER:
+        return 3
+    if kind == KIND_HISTORY:
+        return 3 * int((contract or {}).get("history_length", 0))
+    raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
+
+
+class HistoryFeatures:
+    """Ring buffer of past ca_dqn_v1 states, batched; builds the ca_dqn_hist_v1 input (B, 3 H)."""
+
+    def __init__(self, history_length: int, history_stride: int):
+        if history_length < 1 or history_stride < 1:
+            raise ValueError("history_length and history_stride must be >= 1")
+        self.H, self.s = int(history_length), int(history_stride)
+        self.buf: np.ndarray | None = None  # (L, B, 3), L = (H - 1) s + 1, newest at index `pos`
+        self.count = 0
+        self.pos = 0
+
+    def reset(self, batch: int) -> None:
+        self.buf = np.zeros(((self.H - 1) * self.s + 1, batch, 3), np.float32)
+        self.count = 0
+        self.pos = 0
+
+    def push(self, xi: np.ndarray) -> np.ndarray:
+        """Store xi (B, 3) as the newest state and return the features (B, 3 H) float32."""
+        L = self.buf.shape[0]
+        self.pos = (self.pos + 1) % L
+        self.buf[self.pos] = xi
+        self.count = min(self.count + 1, L)
+        lags = np.minimum(np.arange(self.H) * self.s, self.count - 1)
+        rows = self.buf[(self.pos - lags) % L]  # (H, B, 3)
+        return np.ascontiguousarray(rows.transpose(1, 0, 2).reshape(rows.shape[1], -1))
+
+
+@dataclass
+class HistoryCAController:
+    """A CA on the ca_dqn_hist_v1 contract; same protocol as :class:`CAController`."""
+
+    q_function: QFunction
+    history_length: int
+    history_stride: int
+    actions: np.ndarray = field(default_factory=lambda: ACTIONS.copy())
+    bounds: tuple[float, float] = OMEGA_BOUNDS
+    initial_omega: float = 0.0
+    omega_a: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    last_action: np.ndarray | None = None
+    last_q: np.ndarray | None = None
+    last_xi: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        self._hist = HistoryFeatures(self.history_length, self.history_stride)
+
+    def reset(self, batch: int) -> None:
+        self.omega_a = np.full(batch, float(self.initial_omega))
+        self.last_action = self.last_q = self.last_xi = None
+        self._hist.reset(batch)
+
+    def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
+        others = theta[:, :-1]
+        obs = np.asarray(observed, dtype=bool)[: others.shape[1]]
+        xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
+        feats = self._hist.push(xi)
+        q = np.asarray(self.q_function(feats))
+        a = greedy_actions(q)
+        if not obs.any():
+            a = np.full(len(a), int(np.argmin(np.abs(self.actions))))
+        self.omega_a = apply_action(self.omega_a, self.actions[a], self.bounds)
+        self.last_action, self.last_q, self.last_xi = a, q, feats
+        return self.omega_a
+
+
+def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
+                    bounds: tuple[float, float], contract: dict | None = None,
+                    initial_omega: float = 0.0):
+    """The avatar controller for a policy of ``kind`` (core controller protocol)."""
+    if kind == KIND_PAPER:
+        return CAController(q_function, actions=np.asarray(actions, float).copy(), bounds=bounds,
+                            initial_omega=initial_omega)
+    if kind == KIND_HISTORY:
+        c = contract or {}
+        return HistoryCAController(q_function, int(c["history_length"]), int(c["history_stride"]),
+                                   actions=np.asarray(actions, float).copy(), bounds=bounds,
+                                   initial_omega=initial_omega)
+    raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")

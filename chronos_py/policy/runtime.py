@@ -1,0 +1,167 @@
+"""Load a shipped policy (TorchScript + metadata JSON) and run it as an avatar controller.
+
+    from chronos_py.policy.runtime import load_policy
+    policy = load_policy("ca_dqn.pt")            # a path, or a bare name bundled in policies/
+    q = policy.q_values(xi)                       # xi (B, input_dim) -> (B, 11) np.float32
+    ctrl = policy.make_controller()               # core controller protocol: reset/step
+
+The metadata is checked against the module and the kind's contract; anything missing or
+inconsistent raises :class:`PolicyError` naming the file and the field.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from chronos_py.core.avatars import ACTIONS
+from chronos_py.core.kuramoto import NORMALIZATIONS
+from chronos_py import resources
+
+from .kinds import KINDS, input_dim, make_controller
+
+REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "actions", "dt", "omega_bounds",
+                                    "coupling_normalization", "training_config", "seed",
+                                    "git_commit")
+
+
+class PolicyError(ValueError):
+    """A policy file or its metadata is missing, unreadable or inconsistent."""
+
+
+def _fail(where: Path, msg: str) -> None:
+    raise PolicyError(f"policy {where}: {msg}")
+
+
+def validate_metadata(meta: object, where: Path) -> dict:
+    """Check the metadata dict; returns it. Raises PolicyError on the first problem."""
+    if not isinstance(meta, dict):
+        _fail(where, "metadata must be a JSON object")
+    missing = [k for k in REQUIRED_FIELDS if k not in meta]
+    if missing:
+        _fail(where, f"metadata lacks field(s) {', '.join(missing)}")
+    kind = meta["kind"]
+    if kind not in KINDS:
+        _fail(where, f"unknown kind {kind!r} (known: {', '.join(KINDS)})")
+    contract = meta["input_contract"]
+    if not isinstance(contract, dict):
+        _fail(where, "input_contract must be an object")
+    try:
+        dim = input_dim(kind, contract)
+    except (KeyError, TypeError, ValueError) as exc:
+        _fail(where, f"input_contract inconsistent with kind {kind!r}: {exc}")
+    if dim <= 0:
+        _fail(where, f"input_contract gives input dimension {dim} for kind {kind!r}")
+    acts = meta["actions"]
+    if (not isinstance(acts, list) or len(acts) != len(ACTIONS)
+            or not np.allclose(np.asarray(acts, float), ACTIONS, atol=1e-9)):
+        _fail(where, f"actions must be {[float(a) for a in ACTIONS]} in that order, got {acts!r}")
+    dt = meta["dt"]
+    if not isinstance(dt, (int, float)) or not math.isfinite(dt) or dt <= 0:
+        _fail(where, f"dt must be a positive number of seconds, got {dt!r}")
+    b = meta["omega_bounds"]
+    if (not isinstance(b, list) or len(b) != 2 or not all(isinstance(x, (int, float)) for x in b)
+            or not b[0] < b[1]):
+        _fail(where, f"omega_bounds must be [low, high] with low < high (rad/s), got {b!r}")
+    if meta["coupling_normalization"] not in NORMALIZATIONS:
+        _fail(where, f"coupling_normalization must be one of {NORMALIZATIONS}, "
+                     f"got {meta['coupling_normalization']!r}")
+    if not isinstance(meta["training_config"], dict):
+        _fail(where, "training_config must be an object")
+    if not isinstance(meta["seed"], int):
+        _fail(where, f"seed must be an integer, got {meta['seed']!r}")
+    return meta
+
+
+@dataclass
+class Policy:
+    """A loaded policy. ``q_values(x)`` maps (B, input_dim) -> (B, 11) float32 (numpy)."""
+
+    path: Path
+    module: object  # torch.jit.ScriptModule
+    metadata: dict
+
+    @property
+    def kind(self) -> str:
+        return self.metadata["kind"]
+
+    @property
+    def dt(self) -> float:
+        return float(self.metadata["dt"])
+
+    @property
+    def actions(self) -> np.ndarray:
+        return np.asarray(self.metadata["actions"], dtype=float)
+
+    @property
+    def omega_bounds(self) -> tuple[float, float]:
+        lo, hi = self.metadata["omega_bounds"]
+        return float(lo), float(hi)
+
+    @property
+    def normalization(self) -> str:
+        return self.metadata["coupling_normalization"]
+
+    @property
+    def input_dim(self) -> int:
+        return input_dim(self.kind, self.metadata["input_contract"])
+
+    @property
+    def name(self) -> str:
+        return self.metadata.get("name", self.path.stem)
+
+    def q_values(self, xi: np.ndarray) -> np.ndarray:
+        """Q-values (B, 11) float32 for states ``xi`` (B, input_dim) (or (input_dim,) -> (1, 11))."""
+        import torch
+
+        x = np.asarray(xi, dtype=np.float32)
+        if x.ndim == 1:
+            x = x[None]
+        if x.ndim != 2 or x.shape[1] != self.input_dim:
+            raise ValueError(f"policy {self.name}: input must be (B, {self.input_dim}) for kind "
+                             f"{self.kind}, got shape {np.shape(xi)}")
+        with torch.no_grad():
+            return self.module(torch.from_numpy(np.ascontiguousarray(x))).numpy()
+
+    def make_controller(self, initial_omega: float = 0.0):
+        """A fresh avatar controller (reset(batch), step(theta, observed, dt) -> omega_a (B,))."""
+        return make_controller(self.kind, self.q_values, self.actions, self.omega_bounds,
+                               self.metadata["input_contract"], initial_omega)
+
+
+def load_policy(path: str | Path) -> Policy:
+    """Load ``path`` (.pt, or a bare name bundled in ``policies/``) and its ``.json`` metadata."""
+    import torch
+
+    try:
+        p = resources.find("policies", path)
+    except FileNotFoundError as exc:
+        raise PolicyError(str(exc)) from None
+    mp = p.with_suffix(".json")
+    if not mp.exists():
+        _fail(p, f"metadata file {mp.name} is missing beside it")
+    try:
+        meta = json.loads(mp.read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        _fail(p, f"metadata {mp.name} is not valid JSON: {exc}")
+    meta = validate_metadata(meta, p)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            module = torch.jit.load(str(p), map_location="cpu")
+    except Exception as exc:  # noqa: BLE001 - torch raises many types; report them alike
+        _fail(p, f"not a loadable TorchScript file: {exc}")
+    module.eval()
+    pol = Policy(p, module, meta)
+    try:
+        out = pol.q_values(np.zeros((2, pol.input_dim), np.float32))
+    except Exception as exc:  # noqa: BLE001
+        _fail(p, f"module does not accept float32 (B, {pol.input_dim}) input: {exc}")
+    if out.shape != (2, len(ACTIONS)):
+        _fail(p, f"module returns shape {out.shape[1:]} per state, metadata says {len(ACTIONS)} actions")
+    return pol
