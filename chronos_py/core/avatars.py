@@ -2,7 +2,8 @@
 
 Every controller has explicit state, a ``reset(batch)`` and a ``step(theta, observed, dt)`` that
 takes the phases the avatar perceives (B, n) (avatar last), a boolean mask (n,) of the nodes it
-observes, and returns its new frequency omega_a (B,) in rad/s. The caller integrates the phase.
+observes (CAController and NaiveController also take one mask per group, (B, n)), and returns
+its new frequency omega_a (B,) in rad/s. The caller integrates the phase.
 
 The CA (paper §4): xi = [arg q_a, 1 - |q_a|, omega_a] with q_a = mean_j e^{i(theta_a - theta_j)}
 over the observed humans; the action index argmax_a Q(xi) selects Delta omega from ``ACTIONS``;
@@ -88,8 +89,15 @@ class NaiveController:
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
         others = theta[:, :-1]
-        obs = np.asarray(observed, dtype=bool)[: others.shape[1]]
-        if self._theta_prev is not None and obs.any():
+        obs = np.asarray(observed, dtype=bool)[..., : others.shape[1]]
+        if self._theta_prev is not None and obs.ndim == 2:  # one mask per group (B, n - 1)
+            vel = wrap(others - self._theta_prev) / dt
+            cnt = obs.sum(axis=1)
+            mean_vel = (vel * obs).sum(axis=1) / np.maximum(cnt, 1)
+            a = self.coefficient(dt)
+            new = np.clip(a * self.omega_a + (1.0 - a) * mean_vel, *self.bounds)
+            self.omega_a = np.where(cnt > 0, new, self.omega_a)
+        elif self._theta_prev is not None and obs.any():
             vel = wrap(others - self._theta_prev) / dt
             mean_vel = vel[:, obs].mean(axis=1)
             a = self.coefficient(dt)
@@ -117,11 +125,13 @@ class CAController:
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
         others = theta[:, :-1]
-        obs = np.asarray(observed, dtype=bool)[: others.shape[1]]
+        obs = np.asarray(observed, dtype=bool)[..., : others.shape[1]]  # (n-1,) or (B, n-1)
         xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
         q = np.asarray(self.q_function(xi))
         a = greedy_actions(q)
-        if not obs.any():  # nobody to observe: hold the frequency (the original's NaN branch)
+        if obs.ndim == 2:  # per-group masks: groups observing nobody hold their frequency
+            a = np.where(obs.any(axis=1), a, int(np.argmin(np.abs(self.actions))))
+        elif not obs.any():  # nobody to observe: hold the frequency (the original's NaN branch)
             a = np.full(len(a), int(np.argmin(np.abs(self.actions))))
         self.omega_a = apply_action(self.omega_a, self.actions[a], self.bounds)
         self.last_action, self.last_q, self.last_xi = a, q, xi

@@ -46,18 +46,30 @@ def coupling_matrix(A: np.ndarray, c: float, normalization: Normalization = "non
     raise ValueError(f"unknown coupling normalization {normalization!r} (none, group_size, degree)")
 
 
-def coupling_term(theta: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """``sum_j K_ij sin(theta_j - theta_i)`` for theta (B, n); returns (B, n).
+# numpy evaluates float32 sin/cos with SIMD, ~25x faster than float64 here; their error (~1e-7)
+# is far below the model's frequency noise. Phases themselves stay float64.
+TRIG_DTYPE = np.float32
 
-    Uses sin(a - b) = sin a cos b - cos a sin b so the cost is two matrix products.
+
+def _sincos(theta: np.ndarray, exact: bool) -> tuple[np.ndarray, np.ndarray]:
+    t = theta if exact else theta.astype(TRIG_DTYPE)
+    return np.sin(t), np.cos(t)
+
+
+def coupling_term(theta: np.ndarray, K: np.ndarray, exact: bool = False) -> np.ndarray:
+    """``sum_j K_ij sin(theta_j - theta_i)`` for theta (B, n); returns (B, n) float64.
+
+    Uses sin(a - b) = sin a cos b - cos a sin b so the cost is two matrix products. ``exact``
+    evaluates the trigonometry in float64 (default: float32, see ``TRIG_DTYPE``).
     """
-    s, co = np.sin(theta), np.cos(theta)
+    s, co = _sincos(theta, exact)
+    K = K.astype(s.dtype, copy=False)
     if K.ndim == 2:
         ks, kc = s @ K.T, co @ K.T
     else:
         ks = np.einsum("bij,bj->bi", K, s)
         kc = np.einsum("bij,bj->bi", K, co)
-    return co * ks - s * kc
+    return (co * ks - s * kc).astype(np.float64)
 
 
 def delayed_coupling_term(theta: np.ndarray, theta_seen: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -66,10 +78,12 @@ def delayed_coupling_term(theta: np.ndarray, theta_seen: np.ndarray, K: np.ndarr
     ``theta_seen`` has shape (n, B, n): row i is what node i perceives of everybody (e.g. the
     phases some steps ago for a human with a reaction delay). ``K`` is (n, n). Returns (B, n).
     """
-    s, co = np.sin(theta), np.cos(theta)
-    ks = np.einsum("ibj,ij->bi", np.sin(theta_seen), K)
-    kc = np.einsum("ibj,ij->bi", np.cos(theta_seen), K)
-    return co * ks - s * kc
+    s, co = _sincos(theta, False)
+    ss, cs = _sincos(theta_seen, False)
+    K = K.astype(s.dtype, copy=False)
+    ks = np.einsum("ibj,ij->bi", ss, K)
+    kc = np.einsum("ibj,ij->bi", cs, K)
+    return (co * ks - s * kc).astype(np.float64)
 
 
 def kuramoto_rhs(theta: np.ndarray, omega: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -77,9 +91,21 @@ def kuramoto_rhs(theta: np.ndarray, omega: np.ndarray, K: np.ndarray) -> np.ndar
     return omega + coupling_term(theta, K)
 
 
+def rewrap(theta: np.ndarray) -> np.ndarray:
+    """Wrap to (-pi, pi] phases that moved by less than 2 pi from a wrapped value (one Euler step).
+
+    Two comparisons instead of a modulo; falls back to :func:`wrap` for larger excursions.
+    """
+    x = np.where(theta > np.pi, theta - 2 * np.pi, theta)
+    x = np.where(x <= -np.pi, x + 2 * np.pi, x)
+    if x.size and (x.max() > np.pi or x.min() <= -np.pi):
+        return wrap(x)
+    return x
+
+
 def euler_step(theta: np.ndarray, omega: np.ndarray, K: np.ndarray, dt: float) -> np.ndarray:
     """One forward-Euler step; returns wrapped phases (B, n)."""
-    return wrap(theta + dt * kuramoto_rhs(theta, omega, K))
+    return rewrap(theta + dt * kuramoto_rhs(theta, omega, K))
 
 
 class FrequencySource(Protocol):

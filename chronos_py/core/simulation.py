@@ -15,8 +15,15 @@ from typing import Callable
 import numpy as np
 
 from .angles import wrap
-from .kuramoto import coupling_term, delayed_coupling_term
+from .kuramoto import TRIG_DTYPE, coupling_term, delayed_coupling_term, rewrap
 from .order import order_parameter
+
+
+def _fast_r(theta: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
+    """Order parameter (B,) with float32 trigonometry (see ``kuramoto.TRIG_DTYPE``)."""
+    t = (theta if mask is None else theta[:, mask]).astype(TRIG_DTYPE)
+    c, s = np.cos(t).mean(axis=-1), np.sin(t).mean(axis=-1)
+    return np.minimum(np.sqrt(c * c + s * s), 1.0).astype(np.float64)
 
 
 @dataclass
@@ -86,11 +93,11 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
             seen = hist[(k - delays) % hist_len]  # (n, B, n): what node i perceives
             seen[-1] = theta if has_avatar else seen[-1]
             coupling = delayed_coupling_term(theta, seen, K)
-        theta = wrap(theta + dt * (omega + coupling))
+        theta = rewrap(theta + dt * (omega + coupling))
         if delays is not None:
             hist[(k + 1) % hist_len] = theta
-        sum_net += order_parameter(theta, mask_h)
-        sum_tot += order_parameter(theta)
+        sum_net += _fast_r(theta, mask_h if has_avatar else None)
+        sum_tot += _fast_r(theta)
         if store and (k + 1) % store_every == 0:
             s = (k + 1) // store_every
             th_store[s] = theta
