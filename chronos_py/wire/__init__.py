@@ -3,7 +3,7 @@ key expressions (:mod:`.keys`), JSON codec (:mod:`.codec`) and Zenoh config from
 (:mod:`.zconfig`, imports zenoh; import it explicitly)."""
 
 from .codec import DECODE_KINDS, WireError, decode, encode
-from .messages import (PROTOCOL_VERSION, TRIAL_STATES, WIRE_MODELS, X_LIMIT, AnswerAck, BallSlot,
+from .messages import (PROTOCOL_VERSION, Admission, TRIAL_STATES, WIRE_MODELS, X_LIMIT, AnswerAck, BallSlot,
                        ClockPing, ClockPong, ControlEvent, HandSample, Presence, QuestionnaireAnswer,
                        QuestionnairePrompt, QuestionOption, TrialState, View)
 from .records import (RECORD_MODELS, AvatarState, LatencySample, PhaseEstimates, RejectedInput,
@@ -12,7 +12,7 @@ from .records import (RECORD_MODELS, AvatarState, LatencySample, PhaseEstimates,
 __all__ = [
     "DECODE_KINDS", "WireError", "decode", "encode", "PROTOCOL_VERSION", "TRIAL_STATES",
     "WIRE_MODELS", "X_LIMIT", "AnswerAck", "BallSlot", "ClockPing", "ClockPong", "ControlEvent",
-    "HandSample", "Presence", "QuestionnaireAnswer", "QuestionnairePrompt", "QuestionOption",
+    "HandSample", "Admission", "Presence", "QuestionnaireAnswer", "QuestionnairePrompt", "QuestionOption",
     "TrialState", "View", "RECORD_MODELS", "AvatarState", "LatencySample", "PhaseEstimates",
     "RejectedInput", "SlotAssignment", "StateChange", "TickStats", "TrialConfig",
 ]

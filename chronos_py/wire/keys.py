@@ -12,6 +12,8 @@ chronos/<session>/ack/<pid>            server->client  AnswerAck
 chronos/<session>/presence/<pid>       client          liveliness token (no payload)
 chronos/<session>/clock/ping/<pid>     server->client  ClockPing, ~2 Hz
 chronos/<session>/clock/pong/<pid>     client->server  ClockPong
+chronos/<session>/status/<pid>         server->client  Admission, on join + 1 Hz
+chronos/<session>/server               server          liveliness token (no payload)
 =====================================  ==============  ==================================
 
 ``<pid>`` is the participant number in decimal (1, 2, ...). ``<session>`` is the session id
@@ -88,6 +90,14 @@ def clock_pong(session: str, pid: int | str) -> str:
     return f"{_base(session)}/clock/pong/{_pid(pid)}"
 
 
+def status(session: str, pid: int | str) -> str:
+    return f"{_base(session)}/status/{_pid(pid)}"
+
+
+def server_presence(session: str) -> str:
+    return f"{_base(session)}/server"
+
+
 def hand_all(session: str) -> str:
     return hand(session, "*")
 
@@ -113,17 +123,18 @@ def participant_of(key: str) -> int:
 
 
 #: Recording topics (MCAP channels) for server-side streams, named like the wire keys.
-TOPIC_HAND = "hand"
-TOPIC_VIEW = "view"
-TOPIC_CONTROL = "control"
-TOPIC_PROMPT = "prompt"
-TOPIC_ANSWER = "answer"
-TOPIC_ACK = "ack"
-TOPIC_PRESENCE = "presence"
-TOPIC_LATENCY = "latency"
-TOPIC_PHASES = "phases"
-TOPIC_AVATAR = "avatar"
-TOPIC_SLOTS = "slots"
-TOPIC_TRIAL = "trial_config"
-TOPIC_REJECTED = "rejected"
-TOPIC_TICK = "tick"
+TOPIC_HAND = "/hand"
+TOPIC_VIEW = "/view"
+TOPIC_CONTROL = "/control"
+TOPIC_PROMPT = "/prompt"
+TOPIC_ANSWER = "/answer"
+TOPIC_ACK = "/ack"
+TOPIC_PRESENCE = "/presence"
+TOPIC_LATENCY = "/latency"
+TOPIC_PHASES = "/phases"
+TOPIC_AVATAR = "/avatar"
+TOPIC_SLOTS = "/slots"
+TOPIC_TRIAL = "/trial_config"
+TOPIC_REJECTED = "/rejected"
+TOPIC_TICK = "/tick_stats"
+TOPIC_ADMISSION = "/admission"

@@ -55,6 +55,9 @@ class HandSample(WireModel):
     client_time_ns: TimeNs
     x: Position
     device: Device = "other"
+    instance: int | None = Field(default=None, ge=1, le=2**53 - 1,
+                                 description="random id of the client process (set it: the server "
+                                             "uses it to refuse a second client with the same pid)")
 
 
 class QuestionnaireAnswer(WireModel):
@@ -185,7 +188,22 @@ class Presence(WireModel):
     server_time_ns: TimeNs
 
 
+class Admission(WireModel):
+    """The server's word on a participant's presence, on ``status/<pid>`` (on join, then 1/s).
+
+    ``accepted``: you are in. ``unknown_participant``: the number is not in this session's roster.
+    ``taken``: another client already plays this number. ``late_join``: you are in from the next
+    trial (a trial is running).
+    """
+
+    v: Version = PROTOCOL_VERSION
+    participant: ParticipantId
+    status: Literal["accepted", "unknown_participant", "taken", "late_join"]
+    message: str | None = Field(default=None, max_length=500)
+    server_time_ns: TimeNs
+
+
 WIRE_MODELS: tuple[type[WireModel], ...] = (
     HandSample, QuestionnaireAnswer, ClockPong, View, ControlEvent, QuestionnairePrompt,
-    AnswerAck, ClockPing, Presence,
+    AnswerAck, ClockPing, Presence, Admission,
 )

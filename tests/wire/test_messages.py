@@ -83,3 +83,8 @@ def test_keys():
         keys.hand("bad/session", 1)
     with pytest.raises(ValueError):
         keys.hand("s", 0)
+
+
+def test_status_and_server_keys():
+    assert keys.status("s1", 4) == "chronos/s1/status/4"
+    assert keys.server_presence("s1") == "chronos/s1/server"
