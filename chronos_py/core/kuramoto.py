@@ -76,13 +76,15 @@ def delayed_coupling_term(theta: np.ndarray, theta_seen: np.ndarray, K: np.ndarr
     """Coupling where node i sees ``theta_seen[i]`` (B, n) instead of the current phases.
 
     ``theta_seen`` has shape (n, B, n): row i is what node i perceives of everybody (e.g. the
-    phases some steps ago for a human with a reaction delay). ``K`` is (n, n). Returns (B, n).
+    phases some steps ago for a human with a reaction delay). ``K`` is (n, n) or (B, n, n).
+    Returns (B, n).
     """
     s, co = _sincos(theta, False)
     ss, cs = _sincos(theta_seen, False)
     K = K.astype(s.dtype, copy=False)
-    ks = np.einsum("ibj,ij->bi", ss, K)
-    kc = np.einsum("ibj,ij->bi", cs, K)
+    spec = "ibj,ij->bi" if K.ndim == 2 else "ibj,bij->bi"
+    ks = np.einsum(spec, ss, K)
+    kc = np.einsum(spec, cs, K)
     return (co * ks - s * kc).astype(np.float64)
 
 

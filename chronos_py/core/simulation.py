@@ -43,15 +43,18 @@ class SimulationResult:
 
 def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int], np.ndarray],
                    n_steps: int, dt: float, controller=None, avatar_observes: np.ndarray | None = None,
-                   delay_steps: np.ndarray | None = None, store: bool = False,
-                   store_every: int = 1) -> SimulationResult:
+                   delay_steps=None, store: bool = False, store_every: int = 1,
+                   attention=None) -> SimulationResult:
     """Simulate B groups for ``n_steps`` Euler steps of ``dt`` seconds.
 
     K: (n, n) per-edge gains (from :func:`coupling_matrix`), n = n_h (+ 1 with an avatar).
     theta0: (B, n) initial phases. frequencies(k) -> (B, n_h) natural frequencies at step k.
     controller: an avatar controller (see :mod:`avatars`) or None. avatar_observes: (n,) bool of the
     nodes the avatar observes (default: the ones it is coupled to, K[-1] > 0, else all humans).
-    delay_steps: (n_h,) int reaction delay of each human in steps.
+    delay_steps: reaction delay of each human in steps: (n_h,) or (B, n_h) ints, or a callable
+    k -> (B, n_h) with attribute ``max_steps`` (e.g. :class:`chronos_py.core.human.DelaySchedule`).
+    attention: optional callable (k, A) -> (B, n, n) 0/1 mask of the edges each node attends to
+    (e.g. :class:`chronos_py.core.human.LimitedAttention`); the avatar's row is left unmasked.
     """
     theta = wrap(np.array(theta0, dtype=float))
     B, n = theta.shape
@@ -66,12 +69,17 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
             if not avatar_observes.any():
                 avatar_observes = mask_h.copy()
         avatar_observes = np.asarray(avatar_observes, dtype=bool)
-    delays = None
-    if delay_steps is not None and np.any(np.asarray(delay_steps) > 0):
-        delays = np.zeros(n, dtype=np.int64)
-        delays[:n_h] = np.asarray(delay_steps, dtype=np.int64)
-        hist_len = int(delays.max()) + 1
-        hist = np.repeat(theta[None], hist_len, axis=0)  # ring buffer of past phases
+    delay_fn = None
+    if callable(delay_steps):
+        delay_fn, hist_len = delay_steps, int(delay_steps.max_steps) + 1
+    elif delay_steps is not None and np.any(np.asarray(delay_steps) > 0):
+        fixed = np.broadcast_to(np.asarray(delay_steps, dtype=np.int64), (B, n_h))
+        delay_fn, hist_len = (lambda k: fixed), int(fixed.max()) + 1
+    if delay_fn is not None:
+        hist = np.repeat(theta[None], hist_len, axis=0)  # ring buffer of past phases (L, B, n)
+        delays = np.zeros((B, n), dtype=np.int64)  # the avatar (if any) perceives current phases
+        batch_idx = np.arange(B)[None, :]
+    A_bin = (K != 0).astype(float)
 
     sum_net = order_parameter(theta, mask_h).copy()
     sum_tot = order_parameter(theta).copy()
@@ -87,14 +95,21 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
         omega[:, :n_h] = frequencies(k)
         if has_avatar:
             omega[:, n_h] = controller.step(theta, avatar_observes, dt)
-        if delays is None:
-            coupling = coupling_term(theta, K)
+        K_k = K
+        if attention is not None:
+            m = attention(k, A_bin)
+            if has_avatar:
+                m = m.copy()
+                m[:, -1, :] = A_bin[-1]
+            K_k = K[None] * m
+        if delay_fn is None:
+            coupling = coupling_term(theta, K_k)
         else:
-            seen = hist[(k - delays) % hist_len]  # (n, B, n): what node i perceives
-            seen[-1] = theta if has_avatar else seen[-1]
-            coupling = delayed_coupling_term(theta, seen, K)
+            delays[:, :n_h] = np.minimum(delay_fn(k), hist_len - 1)
+            seen = hist[((k - delays) % hist_len).T, batch_idx]  # (n, B, n): what node i perceives
+            coupling = delayed_coupling_term(theta, seen, K_k)
         theta = rewrap(theta + dt * (omega + coupling))
-        if delays is not None:
+        if delay_fn is not None:
             hist[(k + 1) % hist_len] = theta
         sum_net += _fast_r(theta, mask_h if has_avatar else None)
         sum_tot += _fast_r(theta)

@@ -102,3 +102,15 @@ def test_delay_line_reads_the_past():
     k = 12
     expected = wrap(th[k, 0] + dt * np.sin(th[k - d, 1] - th[k, 0]))
     assert th[k + 1, 0] == pytest.approx(expected, abs=1e-6)  # float32 trig in the coupling
+
+
+def test_per_batch_delays_equal_separate_runs():
+    K = kuramoto.coupling_matrix(graphs.ring(4), 2.0, "none")
+    om = np.array([[3.5, 4.0, 4.5, 5.0]])
+    theta0 = np.array([[0.1, 0.5, 1.0, 2.0]])
+    d = np.array([[0, 3, 5, 10], [8, 8, 8, 8]])
+    both = simulation.simulate_group(K, np.repeat(theta0, 2, 0), lambda k: np.repeat(om, 2, 0), 300,
+                                     0.01, delay_steps=d)
+    for b in range(2):
+        one = simulation.simulate_group(K, theta0, lambda k: om, 300, 0.01, delay_steps=d[b])
+        assert one.mean_r_net[0] == pytest.approx(both.mean_r_net[b], abs=1e-12)
