@@ -14,6 +14,7 @@ import sys
 
 SUBCOMMAND_MODULES: list[str] = [
     "chronos_py.studies.theorem_cli",
+    "chronos_py.studies.evaluate_policy",
 ]
 
 
