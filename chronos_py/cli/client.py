@@ -1,0 +1,128 @@
+"""chronos-client --participant 3 --connect tcp/192.168.1.10:7447
+
+The participant's screen: the own ball (blue) follows the input device with no network delay, the
+balls of the participant's view (orange) move as the server routes them, one per row in slot
+order; the trial state (waiting, countdown, trial, rest, end), the questionnaire after each trial
+(click the ball you think was the virtual player, or "none") and the connection status are shown.
+Hand positions are published at exactly 40 Hz on a thread of their own, whatever the frame rate.
+
+Input: ``--input mouse`` (default), ``keyboard`` (left/right arrows), ``file:PATH`` (a recorded
+CSV ``time_ns,x``, e.g. written with ``--save-input``), ``leap`` (Ultraleap's Python bindings).
+Keys: F11 toggles fullscreen, Ctrl+Q quits. Exit codes: 0 session over / window closed,
+2 bad arguments or input device unavailable, 3 the server rejected this participant number.
+Installs with the ``client`` extra only (no torch).
+"""
+
+from __future__ import annotations
+
+import argparse
+import secrets
+import sys
+
+from chronos_py.wire import keys
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from chronos_py.wire.zconfig import add_zenoh_args
+
+    p = argparse.ArgumentParser(prog="chronos-client", description=__doc__.split("\n\n")[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--participant", "-p", type=int, required=True, metavar="N",
+                   help="this computer's participant number (1, 2, ...), as given by the experimenter")
+    p.add_argument("--session", default=keys.DEFAULT_SESSION,
+                   help=f"session id (default {keys.DEFAULT_SESSION!r}; only if the server uses another)")
+    p.add_argument("--input", default="mouse", metavar="DEVICE",
+                   help="mouse (default), keyboard, file:PATH (recorded CSV time_ns,x) or leap")
+    p.add_argument("--keyboard-speed", type=float, default=15.0, metavar="UNITS_PER_S",
+                   help="keyboard ball speed, screen units per second (track = 10 units; default 15)")
+    p.add_argument("--leap-range", default="-150,150", metavar="LO,HI",
+                   help="Leap Motion fingertip x range in mm mapped to the track's ends (default -150,150)")
+    p.add_argument("--leap-hand", choices=("any", "left", "right"), default="any")
+    p.add_argument("--fullscreen", action="store_true", help="open fullscreen (F11 toggles)")
+    p.add_argument("--size", default="1024x640", metavar="WxH", help="window size in pixels (default 1024x640)")
+    p.add_argument("--fps", type=float, default=60.0, help="frame-rate cap (drawing only; default 60)")
+    p.add_argument("--save-input", default=None, metavar="FILE",
+                   help="also write the published positions to FILE (a file usable with --input file:FILE)")
+    p.add_argument("--screenshots", default=None, metavar="DIR",
+                   help="save one PNG (+ JSON of what was drawn) of each screen the first time it is shown")
+    p.add_argument("--max-seconds", type=float, default=None, help="quit after this many seconds")
+    p.add_argument("--stay", action="store_true", help="keep the window open when the session is over")
+    p.add_argument("--instance", type=int, default=None,
+                   help="this client's instance id (default: random; tells two clients with one number apart)")
+    add_zenoh_args(p, default_mode="client", default_connect=(DEFAULT_ENDPOINT,))
+    return p
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--size {text!r}: expected WxH, e.g. 1024x640") from None
+    if w < 320 or h < 240:
+        raise ValueError(f"--size {text!r}: at least 320x240")
+    return w, h
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from chronos_py.wire.zconfig import config_from_args
+
+    from chronos_py.clients.gui.app import ParticipantApp
+    from chronos_py.clients.gui.input_devices import InputDeviceUnavailable, make_device
+    from chronos_py.clients.gui.link import ParticipantLink
+    from chronos_py.clients.gui.screen import Layout
+
+    def fail(msg: str) -> int:
+        print(f"chronos-client: {msg}", file=sys.stderr)
+        return 2
+
+    try:
+        keys.presence(args.session, args.participant)
+    except ValueError as err:
+        return fail(str(err))
+    try:
+        size = _parse_size(args.size)
+        lo, hi = (float(v) for v in args.leap_range.split(","))
+    except ValueError as err:
+        if "--size" in str(err):
+            return fail(str(err))
+        return fail(f"--leap-range {args.leap_range!r}: expected LO,HI in mm, e.g. -150,150")
+    try:
+        config_from_args(args)  # validate the zenoh flags once, before opening a window
+    except ValueError as err:
+        return fail(str(err))
+    try:
+        device = make_device(args.input, track_px=Layout(*size).track_px, keyboard_speed=args.keyboard_speed,
+                             leap_range_mm=(lo, hi), leap_hand=args.leap_hand)
+    except (InputDeviceUnavailable, ValueError) as err:
+        return fail(str(err))
+    instance = args.instance or (secrets.randbelow(2**53 - 2) + 1)
+    endpoints = ", ".join(args.connect or [DEFAULT_ENDPOINT])
+
+    def link_factory(model):
+        return ParticipantLink(model, args.participant, args.session, lambda: config_from_args(args)[0],
+                               instance=instance, device=device.kind,
+                               log=lambda m: print(m, flush=True))
+
+    print(f"chronos-client: participant {args.participant}, input {args.input}, server {endpoints}", flush=True)
+    app = ParticipantApp(args.participant, device, link_factory, endpoint=endpoints, size=size,
+                         fullscreen=args.fullscreen, fps=args.fps,
+                         exit_after_end_s=None if args.stay else 5.0, max_seconds=args.max_seconds,
+                         screenshot_dir=args.screenshots, save_input=args.save_input,
+                         log=lambda m: print(m, flush=True))
+    try:
+        with app:
+            code = app.run()
+            pub, link = app.publisher, app.link
+            print(f"chronos-client: published {pub.sent} samples at {app.rate_hz:g} Hz "
+                  f"({pub.missed} deadlines missed, {link.hand_dropped} dropped while disconnected, "
+                  f"{sum(link.bad_messages.values())} bad messages from the server)", flush=True)
+    except KeyboardInterrupt:
+        code = 0
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

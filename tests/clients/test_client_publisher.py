@@ -1,0 +1,66 @@
+"""The fixed-rate publisher: 40 Hz on absolute deadlines (no drift), consecutive sequence numbers,
+sampling instants on the monotonic clock, a stall skipped (counted) instead of a burst."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from chronos_py.clients.gui.publisher import FixedRatePublisher
+
+
+def test_publishes_40hz_with_consecutive_seq_and_no_drift():
+    got = []
+    with FixedRatePublisher(lambda t: t * 1e-12, lambda s, t, x: got.append((s, t, x)), rate_hz=40.0):
+        time.sleep(1.6)
+    seq = np.array([g[0] for g in got])
+    t = np.array([g[1] for g in got], dtype=np.int64)
+    assert seq[0] == 0 and np.all(np.diff(seq) == 1)
+    # Rate from the sampling instants: (n - 1) intervals over the span.
+    rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9)
+    assert rate == pytest.approx(40.0, rel=0.01)
+    # Absolute deadlines: sample k is at t0 + k * 25 ms (+ wake-up lateness), never accumulating.
+    k = np.arange(len(t))
+    lateness = (t - t[0]) - k * 25_000_000
+    assert lateness.max() - lateness.min() < 12_000_000  # no drift over ~64 samples (loaded CI box)
+    assert all(g[2] == pytest.approx(g[1] * 1e-12) for g in got)  # x sampled at the instant sent
+
+
+def test_a_stall_is_skipped_and_counted_not_burst():
+    got = []
+    stall = threading.Event()
+
+    def send(s, t, x):
+        got.append(t)
+        if s == 3 and not stall.is_set():
+            stall.set()
+            time.sleep(0.2)  # 8 periods lost
+
+    with FixedRatePublisher(lambda t: 0.0, send, rate_hz=40.0) as pub:
+        time.sleep(0.6)
+    assert pub.missed >= 6
+    gaps = np.diff(np.array(got)) * 1e-9
+    # After the stall no burst: no two samples closer than half a period.
+    assert gaps.min() > 0.0125
+    assert pub.sent == len(got)
+
+
+def test_send_errors_are_counted_and_publishing_goes_on():
+    calls = []
+
+    def send(s, t, x):
+        calls.append(s)
+        if len(calls) % 2 == 0:
+            raise ConnectionError("router gone")
+
+    with FixedRatePublisher(lambda t: 0.0, send, rate_hz=100.0) as pub:
+        time.sleep(0.2)
+    assert pub.send_errors >= 5 and isinstance(pub.last_error, ConnectionError)
+    assert len(calls) >= 10
+    # A failed send does not consume a sequence number: what the receiver sees stays consecutive.
+    assert pub.seq == pub.sent and sorted(set(calls)) == list(range(pub.seq + (len(calls) % 2 == 0)))
+    with pytest.raises(ValueError):
+        FixedRatePublisher(lambda t: 0.0, send, rate_hz=0)
