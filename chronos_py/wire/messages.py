@@ -200,6 +200,8 @@ class Admission(WireModel):
     participant: ParticipantId
     status: Literal["accepted", "unknown_participant", "taken", "late_join"]
     message: str | None = Field(default=None, max_length=500)
+    instance: int | None = Field(default=None, ge=1, le=2**53 - 1,
+                                 description="the client instance this is about (None: whoever holds pid)")
     server_time_ns: TimeNs
 
 

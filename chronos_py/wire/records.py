@@ -23,6 +23,8 @@ class PhaseEstimates(RecordModel):
     v: Literal[1] = PROTOCOL_VERSION
     tick: int
     server_time_ns: int
+    trial_index: int | None = None
+    state: TrialState = "waiting"
     participants: list[int]
     x: list[float] = Field(description="latest received position per participant (screen units)")
     theta: list[float] = Field(description="estimated phase (rad)")

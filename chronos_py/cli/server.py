@@ -1,0 +1,274 @@
+"""chronos-server --listen tcp/0.0.0.0:7447 --participants 5 --synthetic 5 --avatar ca --duration 30
+
+The session server: embeds a Zenoh router (``--listen``, default tcp/0.0.0.0:7447; or joins an
+existing router with ``--connect``), runs the 40 Hz coordinator (Algorithm 1 per participant, the
+avatar, one view per participant per tick) and either
+
+- a *protocol* (``--protocol five_conditions.yaml``, recorded to ``--record DIR``, resumable with
+  ``--resume REC``; see chronos_py.protocol), or
+- a *free session*: waiting -> countdown -> trial (ring graph unless ``--graph``; avatar from
+  ``--avatar ca|naive|fixed|none``) for ``--duration`` seconds (until Ctrl-C without it) ->
+  optional questionnaire -> end.
+
+``--synthetic N`` (or ``1-5``) also starts that many synthetic humans (chronos-synth) in a child
+process connected to this server. The first line on stdout is ``LISTENING <endpoint>`` with the
+real port (``:0`` picks a free one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+log = logging.getLogger("chronos.server")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from chronos_py.wire import keys
+    from chronos_py.wire.zconfig import add_zenoh_args
+
+    p = argparse.ArgumentParser(prog="chronos-server", description=__doc__.split("\n\n")[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--session", default=None, help=f"session id (default {keys.DEFAULT_SESSION}; "
+                                                   "a protocol session uses its own)")
+    g = p.add_argument_group("protocol (chronos_py.protocol)")
+    g.add_argument("--protocol", default=None, help="protocol YAML (bundled name or path)")
+    g.add_argument("--record", default=None, metavar="DIR", help="recording folder (default recordings/ "
+                                                                 "with --protocol; none otherwise)")
+    g.add_argument("--resume", default=None, metavar="RECORDING", help="resume the session of RECORDING")
+    g.add_argument("--seed", type=int, default=None, help="schedule / slot seed")
+    f = p.add_argument_group("free session (without --protocol)")
+    f.add_argument("--participants", default="5", help="roster: N (=1..N), 1-5 or 1,3,4 (default 5)")
+    f.add_argument("--graph", default="ring", choices=("ring", "complete", "star", "path", "solo"))
+    f.add_argument("--directed", action="store_true", help="directed graph")
+    f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"))
+    f.add_argument("--policy", default="ca_dqn.pt", help="CA policy (bundled name or path)")
+    f.add_argument("--fixed-omega", type=float, default=4.0, help="fixed avatar frequency, rad/s")
+    f.add_argument("--avatar-coupling", type=float, default=1.25, help="avatar coupling c (c / neighbours)")
+    f.add_argument("--duration", type=float, default=None, help="trial length, s (default: until Ctrl-C)")
+    f.add_argument("--countdown", type=float, default=3.0, help="countdown, s (default 3)")
+    f.add_argument("--wait-timeout", type=float, default=60.0,
+                   help="start anyway after S seconds of waiting for the roster (default 60)")
+    f.add_argument("--questionnaire", action="store_true", help="ask the avatar question after the trial")
+    f.add_argument("--questionnaire-timeout", type=float, default=10.0)
+    s = p.add_argument_group("synthetic humans")
+    s.add_argument("--synthetic", default=None, metavar="N|IDS",
+                   help="start synthetic humans: N (=1..N) or ids like 1-2")
+    s.add_argument("--synthetic-profile", default=None, help="their participant profile")
+    s.add_argument("--synthetic-seed", type=int, default=0)
+    t = p.add_argument_group("coordinator")
+    t.add_argument("--tick-hz", type=float, default=40.0)
+    t.add_argument("--avatar-integration", choices=("policy", "tick"), default="policy",
+                   help="policy: substeps at the policy's dt (default); tick: one step per tick")
+    t.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="ADDR",
+                   help="stream a live Rerun view (spawn a viewer, or connect to ADDR)")
+    p.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
+    return p
+
+
+def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Popen:
+    cmd = [sys.executable, "-m", "chronos_py.cli.synth", "--participants", pids, "--connect", endpoint,
+           "--session", session, "--seed", str(args.synthetic_seed), "--no-multicast-scouting"]
+    if args.synthetic_profile:
+        cmd += ["--profile", args.synthetic_profile]
+    if args.verbose:
+        cmd.append("-v")
+    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+
+
+def _live_sink(args, base):
+    """Tee the recorder with a live Rerun view when --rerun is given (issue 8's LiveRerunSink)."""
+    if not args.rerun:
+        return base, None
+    try:
+        from chronos_py.replay.live import LiveRerunSink
+    except ImportError as e:
+        print(f"chronos-server: --rerun unavailable ({e})", file=sys.stderr)
+        return base, None
+    live = LiveRerunSink(spawn=True) if args.rerun == "spawn" else LiveRerunSink(connect=args.rerun)
+    live.__enter__()
+
+    def tee(topic, msg, t):
+        if base is not None:
+            base(topic, msg, t)
+        live(topic, msg, t)
+    return tee, live
+
+
+def _free_session(coord, roster: list[int], args, stop: threading.Event) -> dict:
+    from chronos_py.server.trial import AvatarSpec, default_free_spec
+
+    coord.set_state("waiting", expected=len(roster), message="waiting for participants")
+    t_end = time.monotonic() + args.wait_timeout
+    while not stop.is_set() and not set(roster) <= coord.present() and time.monotonic() < t_end:
+        stop.wait(0.05)
+    if not set(roster) <= coord.present():
+        print(f"chronos-server: starting with {sorted(coord.present())} present of {roster}", flush=True)
+    avatar = None
+    if args.avatar != "none":
+        avatar = AvatarSpec(kind=args.avatar, policy=args.policy if args.avatar == "ca" else None,
+                            fixed_omega=args.fixed_omega if args.avatar == "fixed" else None,
+                            coupling=args.avatar_coupling)
+    spec = default_free_spec(roster, graph=args.graph, avatar=avatar,
+                             slot_seed=args.seed if args.seed is not None else 0, directed=args.directed)
+    coord.apply_trial(spec)
+    now = coord.now_ns()
+    if args.countdown > 0 and not stop.is_set():
+        coord.set_state("countdown", 0, now + int(args.countdown * 1e9), n_trials=1, condition="free")
+        stop.wait(args.countdown)
+    t_start = time.monotonic()
+    dur = args.duration
+    coord.set_state("trial", 0, coord.now_ns() + int(dur * 1e9) if dur else None, n_trials=1, condition="free")
+    last_print = t_start
+    while not stop.is_set() and (dur is None or time.monotonic() - t_start < dur):
+        stop.wait(0.05 if dur is None else min(0.05, max(0.0, dur - (time.monotonic() - t_start))))
+        if time.monotonic() - last_print >= 5.0:
+            last_print = time.monotonic()
+            rn, rt = coord.live_order()
+            print(f"trial 1/1 free  t={last_print - t_start:5.1f}s  <r_net>={rn:.3f} <r_tot>={rt:.3f}  "
+                  f"present={sorted(coord.present())}", flush=True)
+    r_net, r_tot = coord.live_order()
+    answers = []
+    if args.questionnaire and not stop.is_set():
+        coord.set_state("questionnaire", 0, coord.now_ns() + int(args.questionnaire_timeout * 1e9))
+        asked = {}
+        for pid in sorted(coord.present()):
+            n_slots = len(coord.slot_identities(pid))
+            asked[pid] = coord.ask(pid, 0, list(range(1, n_slots + 1)) + [0],
+                                   timeout_s=args.questionnaire_timeout)
+        t_q = time.monotonic() + args.questionnaire_timeout
+        while not stop.is_set() and time.monotonic() < t_q and len(answers) < len(asked):
+            answers += coord.take_answers()
+            stop.wait(0.05)
+        answers += coord.take_answers()
+    coord.set_state("end", 0, message="the session is over, thank you")
+    time.sleep(0.3)  # let the end event reach everybody
+    return {"r_net": r_net, "r_tot": r_tot, "answers": answers}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s chronos-server %(levelname)s %(message)s")
+    from chronos_py.server import Coordinator
+    from chronos_py.server.trial import parse_participants
+    from chronos_py.wire import keys
+    from chronos_py.wire.zconfig import config_from_args, loopback_endpoint
+
+    try:
+        cfg, listen, connect = config_from_args(args)
+        roster = parse_participants(args.participants)
+        synth_ids = None
+        if args.synthetic:
+            synth_ids = parse_participants(args.synthetic)
+        if args.session is not None:
+            keys.check_session(args.session)
+    except ValueError as e:
+        print(f"chronos-server: {e}", file=sys.stderr)
+        return 2
+
+    plan = None
+    if args.protocol or args.resume:
+        try:
+            from chronos_py.protocol.session import prepare_session
+        except ImportError as e:
+            print(f"chronos-server: the protocol runner is not available: {e}", file=sys.stderr)
+            return 2
+        try:
+            plan = prepare_session(args.protocol, args.record or "recordings", args.resume, args.seed)
+        except Exception as e:  # noqa: BLE001 - ProtocolError / ResumeError carry the message
+            print(f"chronos-server: {e}", file=sys.stderr)
+            return 2
+        session = plan.session_id
+        roster = list(range(1, int(plan.protocol.participants) + 1))
+        if args.synthetic and args.synthetic.isdigit():
+            synth_ids = list(range(1, int(args.synthetic) + 1))
+    else:
+        session = args.session or keys.DEFAULT_SESSION
+
+    endpoint = loopback_endpoint(listen[0]) if listen else (connect[0] if connect else None)
+    if listen:
+        print(f"LISTENING {listen[0]}", flush=True)
+    else:
+        print(f"CONNECTED {', '.join(connect)}", flush=True)
+    if not listen and args.mode == "router":
+        pass
+    stop = threading.Event()
+
+    def _on_signal(signum, _frame):
+        if stop.is_set():
+            raise KeyboardInterrupt
+        stop.set()
+
+    old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    synth = None
+    recorder = None
+    live = None
+    rc = 0
+    try:
+        if plan is not None:
+            recorder = plan.open_recorder(_policy_metadata(plan))
+        elif args.record:
+            from chronos_py.recording.writer import Recorder
+            rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+            recorder = Recorder(rec_path, session_id=session)
+            print(f"recording to {rec_path}", flush=True)
+        sink, live = _live_sink(args, recorder)
+        with Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
+                         tick_hz=args.tick_hz, avatar_integration=args.avatar_integration) as coord:
+            if synth_ids:
+                time.sleep(0.2)  # the router is listening once the session is open
+                synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)
+            if plan is not None:
+                from chronos_py.protocol.runner import run_protocol
+                summary = run_protocol(coord, plan, recorder, stop=stop)
+                print(summary.render() if hasattr(summary, "render") else summary, flush=True)
+            else:
+                out = _free_session(coord, roster, args, stop)
+                st = coord.stats()
+                print(f"<r_net>={out['r_net']:.4f} <r_tot>={out['r_tot']:.4f} ticks={st['ticks']} "
+                      f"missed_deadlines={st['missed_deadlines']} late_p99_ms={st['late_p99_ns'] / 1e6:.3f} "
+                      f"proc_p99_ms={st['proc_p99_ns'] / 1e6:.3f} accepted={st['accepted']} "
+                      f"rejected={sum(st['rejected'].values())} answers={len(out['answers'])}", flush=True)
+    except KeyboardInterrupt:
+        rc = 130
+    except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up
+        log.debug("fatal", exc_info=True)
+        print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
+        rc = 1
+    finally:
+        if synth is not None:
+            try:
+                synth.wait(5)
+            except subprocess.TimeoutExpired:
+                synth.terminate()
+                try:
+                    synth.wait(5)
+                except subprocess.TimeoutExpired:
+                    synth.kill()
+        if live is not None:
+            live.__exit__(None, None, None)
+        if recorder is not None:
+            recorder.close()
+            if getattr(recorder, "path", None):
+                print(f"recording: {recorder.path}", flush=True)
+        for s, h in old.items():
+            signal.signal(s, h)
+    return rc
+
+
+def _policy_metadata(plan) -> dict:
+    return {}
+
+
+if __name__ == "__main__":
+    sys.exit(main())

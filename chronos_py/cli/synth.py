@@ -1,0 +1,81 @@
+"""chronos-synth --participants 1-5 --profile alderisio2017_group1 --connect tcp/127.0.0.1:7447
+
+Synthetic humans for headless sessions: each subscribes to its own view, estimates the phases of
+the balls it sees (Algorithm 1) after a visuomotor reaction delay, integrates its own Kuramoto
+dynamics (natural frequency with per-step jitter, coupling) and publishes its hand position at
+40 Hz with asymmetric amplitudes and motor noise (see chronos_py.clients.synth). Without
+--profile a built-in default is used. Ends on the session's "end" event, after --duration
+seconds, or on Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from chronos_py.wire import keys
+    from chronos_py.wire.zconfig import add_zenoh_args
+
+    p = argparse.ArgumentParser(prog="chronos-synth", description=__doc__.split("\n\n")[1],
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--participants", default="1-5", help="ids: N (=1..N), 1-5, or 1,3,4 (default 1-5)")
+    p.add_argument("--profile", default=None, help="participant profile (bundled name or YAML path)")
+    p.add_argument("--session", default=keys.DEFAULT_SESSION, help="session id (default %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
+    p.add_argument("--no-exit-on-end", action="store_true", help="keep running after the 'end' event")
+    p.add_argument("--rate", type=float, default=40.0, help="publish rate, Hz (default 40)")
+    p.add_argument("-v", "--verbose", action="store_true")
+    add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
+                        format="%(asctime)s chronos-synth %(levelname)s %(message)s")
+    from chronos_py.clients.synth import SynthRunner, default_humans, humans_from_profile
+    from chronos_py.server.trial import parse_participants
+    from chronos_py.wire.zconfig import config_from_args
+
+    try:
+        pids = parse_participants(args.participants)
+        if args.profile:
+            from chronos_py.profiles import ProfileError, load_profile
+            try:
+                profile = load_profile(args.profile)
+            except ProfileError as e:
+                print(f"chronos-synth: {e}", file=sys.stderr)
+                return 2
+            humans = humans_from_profile(profile, pids, args.seed)
+        else:
+            humans = default_humans(pids, args.seed)
+        cfg, _, connect = config_from_args(args)
+    except ValueError as e:
+        print(f"chronos-synth: {e}", file=sys.stderr)
+        return 2
+    runner = SynthRunner(humans, cfg, session=args.session, seed=args.seed, rate_hz=args.rate,
+                         duration_s=args.duration, exit_on_end=not args.no_exit_on_end)
+
+    def _stop(*_):
+        runner.stop_event.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    try:
+        with runner:
+            sent = runner.run()
+    except Exception as e:  # noqa: BLE001 - e.g. cannot connect
+        print(f"chronos-synth: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    logging.getLogger("chronos.synth").info("participants %s sent %d samples, received %d views",
+                                            pids, sent, runner.views_received)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,350 @@
+"""Synthetic humans: a person at the screen, modelled — for headless sessions and tests.
+
+Each synthetic human (one per participant id):
+
+- perceives the balls of its own view with a visuomotor reaction delay (``reaction_delay_s``,
+  jittered per view by ``reaction_delay_jitter_s``): at time t it acts on the newest view received
+  no later than t - delay;
+- estimates the phase of every ball it sees from its positions with Algorithm 1 (one estimator
+  per slot, restarted when the trial changes);
+- integrates its own Kuramoto dynamics at 40 Hz (forward Euler):
+  dθ/dt = ω(k) + g Σ_j sin(θ̂_j − θ), ω(k) ~ N(ω_mean, σ²) drawn every step (the profile's
+  ``frequency_jitter_std``), g = c (normalization none), c / n_humans (group_size) or
+  c / number of balls seen (degree);
+- moves its hand to x = A⁺ cos θ when cos θ ≥ 0, A⁻ cos θ otherwise (asymmetric half-cycle
+  amplitudes) plus Gaussian motor noise, clipped to [-5, 5], and publishes it at 40 Hz.
+
+It waits still at its initial phase until the first countdown/trial; it holds still (x = 0) when
+its view says "rest"; it answers each questionnaire prompt with a seeded random option after
+``answer_delay_s``, and re-sends until acknowledged. Everything random is seeded by
+``(seed, participant id)``.
+
+:class:`SyntheticHuman` is the pure model (time passed in); :class:`SynthRunner` connects a set of
+them to a session over Zenoh.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import random
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from chronos_py.core.angles import wrap
+from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
+from chronos_py.wire import keys
+from chronos_py.wire.codec import WireError, decode, encode
+from chronos_py.wire.messages import (X_LIMIT, AnswerAck, ClockPing, ClockPong, ControlEvent,
+                                      HandSample, QuestionnaireAnswer, QuestionnairePrompt, View)
+
+log = logging.getLogger("chronos.synth")
+
+MOVING_STATES = ("countdown", "trial")
+
+
+@dataclass(frozen=True)
+class HumanParams:
+    """One synthetic human. Frequencies rad/s, times s, positions screen units."""
+
+    omega_mean: float = 4.0
+    jitter_std: float = 0.0
+    coupling: float = 1.25
+    normalization: str = "degree"
+    n_humans: int = 5
+    theta0: float = math.pi / 2
+    amplitude_pos: float = 3.0
+    amplitude_neg: float = 3.0
+    reaction_delay_s: float = 0.0
+    reaction_delay_jitter_s: float = 0.0
+    motor_noise_std: float = 0.0
+
+
+def humans_from_profile(profile, pids: Sequence[int], seed: int) -> dict[int, HumanParams]:
+    """HumanParams for each pid from a :mod:`chronos_py.profiles` profile (pid k = human (k-1) mod n).
+
+    The group's mean frequencies and initial phases are drawn once from ``seed`` (the same draw
+    an offline simulation of the profile with that seed makes).
+    """
+    n = profile.n_humans
+    means = profile.mean_frequencies(np.random.default_rng([seed, 1]), 1)[0]
+    theta0 = profile.initial_theta(np.random.default_rng([seed, 2]), 1)[0]
+    out = {}
+    for pid in pids:
+        i = (pid - 1) % n
+        t = profile.human(i)
+        out[pid] = HumanParams(
+            omega_mean=float(means[i]), jitter_std=float(profile.frequency_jitter_std),
+            coupling=float(profile.coupling.c), normalization=profile.coupling.normalization,
+            n_humans=n, theta0=float(theta0[i]), amplitude_pos=t.amplitude_pos,
+            amplitude_neg=t.amplitude_neg, reaction_delay_s=t.reaction_delay_s,
+            reaction_delay_jitter_s=t.reaction_delay_jitter_s, motor_noise_std=t.motor_noise_std)
+    return out
+
+
+def default_humans(pids: Sequence[int], seed: int) -> dict[int, HumanParams]:
+    """Built-in default when no profile is given: ω ~ U[3.4, 4.6], c = 1.25 (degree), jitter 0.3,
+    delay 0.15 ± 0.03 s, amplitudes A⁺ ∈ [2.6, 3.6], A⁻ ∈ [2.4, 3.2], motor noise 0.05."""
+    rng = np.random.default_rng([seed, 3])
+    out = {}
+    for pid in pids:
+        out[pid] = HumanParams(
+            omega_mean=float(rng.uniform(3.4, 4.6)), jitter_std=0.3, coupling=1.25, normalization="degree",
+            n_humans=len(pids), theta0=float(rng.uniform(math.pi / 4, 3 * math.pi / 4)),
+            amplitude_pos=float(rng.uniform(2.6, 3.6)), amplitude_neg=float(rng.uniform(2.4, 3.2)),
+            reaction_delay_s=0.15, reaction_delay_jitter_s=0.03, motor_noise_std=0.05)
+    return out
+
+
+class SyntheticHuman:
+    """The model of one participant (pure: times in ns passed in)."""
+
+    def __init__(self, pid: int, params: HumanParams, rng: np.random.Generator, dt: float = 0.025,
+                 estimator: PhaseEstimatorParams = PhaseEstimatorParams()):
+        self.pid, self.p, self.rng, self.dt = pid, params, rng, float(dt)
+        self.est_params = estimator
+        self.theta = float(wrap(params.theta0))
+        self.started = False
+        self._views: deque = deque(maxlen=400)  # (perceive_at_ns, View)
+        self._trial_key = None
+        self._slot_rows: dict[int, int] = {}
+        self._est = init_state(0, estimator)
+        self._last_tick: int | None = None
+        self.last_view: View | None = None
+        self.state = "waiting"
+        self.instruction = "move"
+
+    def observe(self, view: View, t_ns: int) -> None:
+        """A view arrived at ``t_ns``; it will be perceived after the reaction delay."""
+        d = self.p.reaction_delay_s
+        if self.p.reaction_delay_jitter_s:
+            d = max(0.0, d + self.p.reaction_delay_jitter_s * float(self.rng.standard_normal()))
+        self._views.append((t_ns + int(d * 1e9), view))
+
+    def _perceived(self, t_ns: int) -> View | None:
+        v = None
+        while self._views and self._views[0][0] <= t_ns:
+            v = self._views.popleft()[1]
+        if v is not None:
+            self.last_view = v
+        return self.last_view
+
+    def step(self, t_ns: int) -> float:
+        """Advance one 40 Hz step at ``t_ns`` and return the hand position x."""
+        v = self._perceived(t_ns)
+        if v is not None:
+            self.state, self.instruction = v.state, v.instruction
+        moving = self.state in MOVING_STATES
+        if moving:
+            self.started = True
+        if self.instruction == "rest" and moving:
+            return 0.0
+        coupling = 0.0
+        if v is not None and moving and v.balls:
+            key = (v.trial_index, v.state == "trial" or v.state == "countdown")
+            if key != self._trial_key:
+                self._trial_key = key
+                self._slot_rows, self._est = {}, init_state(0, self.est_params)
+                self._last_tick = None
+            for b in v.balls:
+                if b.slot not in self._slot_rows:
+                    self._slot_rows[b.slot] = len(self._slot_rows)
+                    one = init_state(1, self.est_params)
+                    self._est = type(self._est)(*(np.concatenate([getattr(self._est, f), getattr(one, f)])
+                                                  for f in self._est.__dataclass_fields__))
+            if v.tick != self._last_tick:  # a new view: one Algorithm 1 step over the ticks elapsed
+                gap = v.tick - self._last_tick if self._last_tick is not None else 1
+                pos = np.full(len(self._slot_rows), np.nan)
+                for b in v.balls:
+                    pos[self._slot_rows[b.slot]] = b.x
+                self._est = estimator_step(self._est, pos, self.dt * min(max(gap, 1), 4), self.est_params,
+                                           active=np.isfinite(pos))
+                self._last_tick = v.tick
+            seen = np.array([self._slot_rows[b.slot] for b in v.balls])
+            th = self._est.theta[seen]
+            n_seen = len(seen)
+            if self.p.normalization == "degree":
+                g = self.p.coupling / n_seen
+            elif self.p.normalization == "group_size":
+                g = self.p.coupling / self.p.n_humans
+            else:
+                g = self.p.coupling
+            coupling = g * float(np.sin(th - self.theta).sum())
+        if self.started:
+            omega = self.p.omega_mean + self.p.jitter_std * float(self.rng.standard_normal())
+            self.theta = float(wrap(self.theta + self.dt * (omega + coupling)))
+        c = math.cos(self.theta)
+        x = (self.p.amplitude_pos if c >= 0 else self.p.amplitude_neg) * c
+        if self.p.motor_noise_std:
+            x += self.p.motor_noise_std * float(self.rng.standard_normal())
+        return float(min(X_LIMIT, max(-X_LIMIT, x)))
+
+
+class SynthRunner:
+    """Runs synthetic humans on one Zenoh session (client mode), 40 Hz, until stopped or "end".
+
+    A context manager; ``run()`` blocks. ``exit_on_end``: return when the control says "end".
+    """
+
+    def __init__(self, humans: dict[int, HumanParams], zenoh_config, session: str = keys.DEFAULT_SESSION,
+                 seed: int = 0, rate_hz: float = 40.0, duration_s: float | None = None,
+                 exit_on_end: bool = True, answer_delay_s: float = 0.5):
+        self.session_id = keys.check_session(session)
+        self.cfg = zenoh_config
+        self.rate_hz = rate_hz
+        self.duration_s = duration_s
+        self.exit_on_end = exit_on_end
+        self.answer_delay_ns = int(answer_delay_s * 1e9)
+        self.humans = {pid: SyntheticHuman(pid, p, np.random.default_rng([seed, pid]), 1.0 / rate_hz)
+                       for pid, p in humans.items()}
+        self._rng = {pid: random.Random(seed * 1000003 + pid) for pid in humans}
+        self.instance = {pid: random.Random(seed * 7919 + pid + 17).randrange(1, 2**53 - 1) for pid in humans}
+        self._lock = threading.Lock()
+        self._inbox: deque = deque()
+        self._prompts: dict[str, dict] = {}
+        self.stop_event = threading.Event()
+        self.ended = threading.Event()
+        self.sent = 0
+        self.views_received = 0
+        self._z = None
+        self._subs: list = []
+        self._tokens: list = []
+        self._pubs: dict[int, object] = {}
+
+    def __enter__(self) -> "SynthRunner":
+        import zenoh
+
+        self._z = zenoh.open(self.cfg)
+        s = self.session_id
+        try:
+            for pid in self.humans:
+                self._pubs[pid] = self._z.declare_publisher(keys.hand(s, pid), express=True)
+                self._subs.append(self._z.declare_subscriber(keys.view(s, pid), self._on_view))
+                self._subs.append(self._z.declare_subscriber(keys.prompt(s, pid), self._on_prompt))
+                self._subs.append(self._z.declare_subscriber(keys.ack(s, pid), self._on_ack))
+                self._subs.append(self._z.declare_subscriber(keys.clock_ping(s, pid), self._on_ping))
+            self._subs.append(self._z.declare_subscriber(keys.control(s), self._on_control))
+            for pid in self.humans:
+                self._tokens.append(self._z.liveliness().declare_token(keys.presence(s, pid)))
+        except Exception:
+            self.__exit__()
+            raise
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for t in self._tokens:
+            try:
+                t.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._tokens.clear()
+        self._subs.clear()
+        if self._z is not None:
+            self._z.close()
+            self._z = None
+
+    # callbacks: decode and queue, never block
+    def _on_view(self, sample) -> None:
+        t = time.monotonic_ns()
+        try:
+            v = decode(sample.payload.to_bytes(), View, where=str(sample.key_expr))
+        except WireError as e:
+            log.warning("%s", e)
+            return
+        h = self.humans.get(v.participant)
+        if h is not None:
+            with self._lock:
+                h.observe(v, t)
+                self.views_received += 1
+
+    def _on_control(self, sample) -> None:
+        try:
+            ev = decode(sample.payload.to_bytes(), ControlEvent, where=str(sample.key_expr))
+        except WireError as e:
+            log.warning("%s", e)
+            return
+        if ev.state == "end":
+            self.ended.set()
+
+    def _on_prompt(self, sample) -> None:
+        try:
+            p = decode(sample.payload.to_bytes(), QuestionnairePrompt, where=str(sample.key_expr))
+        except WireError as e:
+            log.warning("%s", e)
+            return
+        with self._lock:
+            if p.question_id not in self._prompts and p.participant in self.humans:
+                choice = self._rng[p.participant].choice([o.value for o in p.options]) if p.options else 0
+                self._prompts[p.question_id] = {"prompt": p, "choice": choice, "acked": False,
+                                                "next_ns": time.monotonic_ns() + self.answer_delay_ns}
+
+    def _on_ack(self, sample) -> None:
+        try:
+            a = decode(sample.payload.to_bytes(), AnswerAck, where=str(sample.key_expr))
+        except WireError as e:
+            log.warning("%s", e)
+            return
+        with self._lock:
+            d = self._prompts.get(a.question_id)
+            if d is not None:
+                d["acked"] = True
+
+    def _on_ping(self, sample) -> None:
+        t1 = time.monotonic_ns()
+        try:
+            p = decode(sample.payload.to_bytes(), ClockPing, where=str(sample.key_expr))
+        except WireError:
+            return
+        pong = ClockPong(participant=p.participant, seq=p.seq, server_time_ns=p.server_time_ns,
+                         client_receive_ns=t1, client_send_ns=time.monotonic_ns())
+        self._z.put(keys.clock_pong(self.session_id, p.participant), encode(pong))
+
+    def run(self) -> int:
+        """The 40 Hz loop (absolute deadlines). Returns the number of samples sent."""
+        period = int(round(1e9 / self.rate_hz))
+        t0 = time.monotonic_ns()
+        end = t0 + int(self.duration_s * 1e9) if self.duration_s else None
+        seq = {pid: 0 for pid in self.humans}
+        k = 0
+        while not self.stop_event.is_set():
+            deadline = t0 + k * period
+            now = time.monotonic_ns()
+            if deadline > now:
+                if self.stop_event.wait((deadline - now) / 1e9):
+                    break
+            now = time.monotonic_ns()
+            if now - deadline > period:  # fell behind: skip, do not burst
+                k += (now - deadline) // period
+                continue
+            k += 1
+            if end is not None and now >= end:
+                break
+            if self.exit_on_end and self.ended.is_set():
+                break
+            with self._lock:
+                xs = {pid: h.step(now) for pid, h in self.humans.items()}
+                due = [(q, d) for q, d in self._prompts.items() if not d["acked"] and d["next_ns"] <= now]
+                for _, d in due:
+                    d["next_ns"] = now + 1_000_000_000
+            for pid, x in xs.items():
+                msg = HandSample(participant=pid, seq=seq[pid], client_time_ns=now, x=x, device="synthetic",
+                                 instance=self.instance[pid])
+                self._pubs[pid].put(encode(msg))
+                seq[pid] += 1
+                self.sent += 1
+            for qid, d in due:
+                p = d["prompt"]
+                ans = QuestionnaireAnswer(participant=p.participant, question_id=qid, choice=d["choice"],
+                                          client_time_ns=now)
+                self._z.put(keys.answer(self.session_id, p.participant), encode(ans))
+        return self.sent

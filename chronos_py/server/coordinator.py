@@ -1,0 +1,771 @@
+"""The coordinator: a 40 Hz tick over Zenoh, Algorithm 1 per participant, the avatar, the views.
+
+    from chronos_py.server import Coordinator, TrialSpec
+    with Coordinator(session="default", zenoh_config=cfg, sink=recorder) as coord:
+        coord.apply_trial(TrialSpec(participants=(1, 2, 3, 4, 5), graph="ring"))
+        coord.set_state("trial", trial_index=0, until_ns=coord.now_ns() + 30 * 10**9)
+        ...
+
+Threads: Zenoh callbacks only validate and enqueue (never block); the tick thread (paced on the
+monotonic clock with absolute deadlines) does the maths and publishes; a sink thread hands every
+record to ``sink(topic, message, log_time_ns)`` so a slow recorder never holds the tick. The API
+methods (``apply_trial``, ``set_state``, ``ask``, ...) are called from any thread (the protocol
+runner's) and take effect at the next tick.
+
+Per tick k: take the latest accepted sample of every participant; Algorithm 1 step with each
+participant's own Δt (from its client timestamps); the avatar's substeps; one :class:`View` per
+present participant: the balls its graph neighbours (and the avatar, when attached) show, in the
+trial's anonymous slot order (balls only in ``countdown`` and ``trial``).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+import time
+from collections import Counter, deque
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from chronos_py.core.order import order_parameter
+from chronos_py.core.phase_estimation import (PhaseEstimatorParams, PhaseEstimatorState,
+                                              estimator_step, init_state)
+from chronos_py.wire import keys
+from chronos_py.wire.codec import WireError, decode, encode
+from chronos_py.wire.messages import (TRIAL_STATES, X_LIMIT, Admission, AnswerAck, BallSlot,
+                                      ClockPing, ClockPong, ControlEvent, Presence, QuestionnaireAnswer,
+                                      QuestionnairePrompt, QuestionOption, View)
+from chronos_py.wire.records import (AvatarState, LatencySample, PhaseEstimates, RejectedInput,
+                                     SlotAssignment, StateChange, TickStats, TrialConfig)
+
+from .avatar import AvatarHost, load_policy_controller
+from .clock import ClockStats, ServerClock, TickPacer
+from .ingest import InputGate
+from .trial import AVATAR, Routing, TrialSpec, build_routing, from_setup
+
+log = logging.getLogger("chronos.server")
+
+Sink = Callable[[str, object, int], None]
+BALL_STATES = ("countdown", "trial")
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+class _SinkPump:
+    """Hands records to the sink from one thread; items may be callables building the message."""
+
+    def __init__(self, sink: Sink | None):
+        self.sink = sink
+        self.q: queue.SimpleQueue = queue.SimpleQueue()
+        self.errors = 0
+        self._t = None
+        if sink is not None:
+            self._t = threading.Thread(target=self._run, name="chronos-sink", daemon=True)
+            self._t.start()
+
+    def put(self, topic: str, msg, t_ns: int) -> None:
+        if self.sink is not None:
+            self.q.put((topic, msg, t_ns))
+
+    def _run(self) -> None:
+        while True:
+            item = self.q.get()
+            if item is None:
+                return
+            topic, msg, t = item
+            try:
+                if callable(msg) and not hasattr(msg, "model_dump"):
+                    msg = msg()
+                self.sink(topic, msg, t)
+            except Exception:  # noqa: BLE001 - a recorder fault must not stop the session
+                self.errors += 1
+                if self.errors == 1:
+                    log.exception("recording sink failed on %s (further failures counted)", topic)
+
+    def close(self, timeout: float = 10.0) -> None:
+        if self._t is not None:
+            self.q.put(None)
+            self._t.join(timeout)
+
+
+class Coordinator:
+    """The session coordinator (see the module docstring). A context manager.
+
+    Parameters: ``session`` id; ``zenoh_config`` (a ``zenoh.Config``; the session it opens embeds
+    a router when its mode is ``router``) or an already open ``zenoh_session``; ``sink`` for every
+    record; ``roster``: allowed participant ids (None: any); ``tick_hz``; ``avatar_integration``:
+    ``policy`` (substeps at the policy's Δt) or ``tick``; ``estimator``: Algorithm 1 parameters;
+    ``stale_after_s``: a participant with no sample for that long is left out of the avatar's
+    input and the order parameters until it sends again.
+    """
+
+    def __init__(self, session: str = keys.DEFAULT_SESSION, zenoh_config=None, *, zenoh_session=None,
+                 sink: Sink | None = None, roster: set[int] | None = None, tick_hz: float = 40.0,
+                 avatar_integration: str = "policy",
+                 estimator: PhaseEstimatorParams = PhaseEstimatorParams(),
+                 stale_after_s: float = 0.5, ping_interval_s: float = 0.5,
+                 rate_limit_hz: float | None = None, record_views: bool = True):
+        self.session_id = keys.check_session(session)
+        self._zcfg = zenoh_config
+        self._z = zenoh_session
+        self._own_z = zenoh_session is None
+        self.tick_hz = float(tick_hz)
+        self.dt = 1.0 / self.tick_hz
+        self.avatar_integration = avatar_integration
+        self.est_params = estimator
+        self.stale_ns = int(stale_after_s * 1e9)
+        self.ping_ns = int(ping_interval_s * 1e9)
+        self.record_views = record_views
+        self.clock = ServerClock()
+        self.gate = InputGate(roster=set(roster) if roster else None,
+                              rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
+        self._sink = _SinkPump(sink)
+        self._lock = threading.RLock()
+        self._gate_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        # inputs from callbacks
+        self._fresh: dict[int, tuple] = {}
+        self._events: deque = deque()
+        # participants
+        self._rows: dict[int, int] = {}
+        self._pids: list[int] = []
+        self._present: set[int] = set()
+        self._est: PhaseEstimatorState = init_state(0, estimator)
+        self._x = np.zeros(0)
+        self._last_client_ns = np.zeros(0, dtype=np.int64)
+        self._last_recv_ns = np.zeros(0, dtype=np.int64)
+        self._clock_stats: dict[int, ClockStats] = {}
+        self._ping_seq = 0
+        self._last_ping_ns = 0
+        self._pending_pings: dict[tuple[int, int], int] = {}
+        # trial
+        self._routing: Routing | None = None
+        self._pending_routing: tuple[Routing, AvatarHost | None, TrialConfig] | None = None
+        self._avatar: AvatarHost | None = None
+        self._avatar_x = 0.0
+        self._trial_members: set[int] = set()
+        self._state = "waiting"
+        self._trial_index: int | None = None
+        self._control = ControlEvent(state="waiting", server_time_ns=self.clock.now_ns())
+        self._control_dirty = True
+        self._last_control_ns = 0
+        self._order_sum = np.zeros(2)
+        self._order_n = 0
+        self.last_r = (math.nan, math.nan)
+        # questionnaire
+        self._questions: dict[str, dict] = {}
+        self._answers: list[tuple[int, int | None, int, int]] = []
+        self._q_seq = 0
+        # stats
+        self.tick = 0
+        self.pacer: TickPacer | None = None
+        self.proc_ns: deque = deque(maxlen=4096)
+        self.wait_ns: deque = deque(maxlen=16384)
+        self.counts: Counter = Counter()
+        self._last_stats_ns = 0
+        self._policy_cache: dict[str, object] = {}
+        self._view_pubs: dict[int, object] = {}
+        self._admission: dict[int, Admission] = {}
+        self._subs: list = []
+        self._token = None
+        self.on_tick: Callable[[int], None] | None = None  # test/benchmark hook, runs in the tick thread
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> "Coordinator":
+        self.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def start(self) -> None:
+        import zenoh
+
+        if self._z is None:
+            if self._zcfg is None:
+                raise ValueError("Coordinator needs zenoh_config or zenoh_session")
+            self._z = zenoh.open(self._zcfg)
+        z, s = self._z, self.session_id
+        try:
+            self._subs.append(z.declare_subscriber(keys.hand_all(s), self._on_hand))
+            self._subs.append(z.declare_subscriber(keys.answer_all(s), self._on_answer))
+            self._subs.append(z.declare_subscriber(keys.clock_pong_all(s), self._on_pong))
+            self._subs.append(z.liveliness().declare_subscriber(keys.presence_all(s), self._on_presence,
+                                                                history=True))
+            self._token = z.liveliness().declare_token(keys.server_presence(s))
+            self._control_pub = z.declare_publisher(keys.control(s))
+        except Exception:
+            self.close()
+            raise
+        self._thread = threading.Thread(target=self._run, name="chronos-tick", daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5.0)
+            self._thread = None
+        for sub in self._subs:
+            try:
+                sub.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._subs.clear()
+        if self._token is not None:
+            try:
+                self._token.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+            self._token = None
+        if self._z is not None and self._own_z:
+            try:
+                self._z.close()
+            except Exception:  # noqa: BLE001
+                pass
+        self._z = None
+        self._sink.close()
+
+    def now_ns(self) -> int:
+        """Server clock (Unix-epoch ns, monotonic); deadlines in set_state/ask use it."""
+        return self.clock.now_ns()
+
+    # ------------------------------------------------------------------ runner API
+    def present(self) -> set[int]:
+        """Participant ids whose liveliness token is up."""
+        with self._lock:
+            return set(self._present)
+
+    present_participants = present
+
+    def apply_trial(self, setup) -> Routing:
+        """Set the graph, avatar and slots (a :class:`TrialSpec`, dict, or the runner's TrialSetup).
+
+        Loads the policy (may take a moment) in the caller's thread; the tick swaps it in.
+        Resets the avatar and the trial's ⟨r⟩ accumulators. Returns the routing (slot maps).
+        """
+        spec = from_setup(setup)
+        routing = build_routing(spec)
+        host = None
+        policy_dt = None
+        policy_name = None
+        substeps = 1
+        if spec.avatar is not None:
+            av = spec.avatar
+            ctrl = None
+            if av.kind == "ca":
+                if not av.policy:
+                    raise ValueError("a CA avatar needs a policy (path or bundled name)")
+                pol = self._policy_cache.get(av.policy)
+                if pol is None:
+                    _, pol = load_policy_controller(av.policy)
+                    self._policy_cache[av.policy] = pol
+                ctrl = pol.make_controller(initial_omega=av.initial_omega)
+                policy_dt = float(pol.dt)
+                policy_name = str(getattr(pol, "path", av.policy))
+            host = AvatarHost(av, self.dt, len(spec.participants), controller=ctrl,
+                              policy_dt=policy_dt, integration=self.avatar_integration)
+            substeps = max(1, round(self.dt / host.step_dt))
+        now = self.now_ns()
+        A = spec.matrix()
+        cfg = TrialConfig(trial_index=spec.trial_index, server_time_ns=now, condition=spec.condition,
+                          graph=spec.graph, directed=spec.directed, participants=list(spec.participants),
+                          adjacency=[[int(v) for v in row] for row in A],
+                          avatar=spec.avatar.kind if spec.avatar else "none",
+                          avatar_attach=list(routing.avatar_attach),
+                          avatar_observes=list(routing.avatar_observes), replaced=routing.replaced,
+                          policy=policy_name, policy_dt=policy_dt, substeps=substeps,
+                          coupling=spec.avatar.coupling if spec.avatar else None,
+                          slot_seed=spec.slot_seed)
+        with self._lock:
+            self._pending_routing = (routing, host, cfg)
+        # wait until the tick thread has taken it (so slot_identities() is consistent at return)
+        t_end = time.monotonic() + 2.0
+        while self._thread is not None and time.monotonic() < t_end:
+            with self._lock:
+                if self._pending_routing is None:
+                    break
+            time.sleep(0.002)
+        if self._thread is None:
+            self._install_routing()
+        return routing
+
+    def set_state(self, state: str, trial_index: int | None = None, until_ns: int | None = None,
+                  message: str = "", *, n_trials: int | None = None, condition: str | None = None,
+                  trial_id: str | None = None, starts_at_ns: int | None = None,
+                  expected: int | None = None) -> ControlEvent:
+        """Change the session state (broadcast on ``control`` now and every second)."""
+        if state not in TRIAL_STATES:
+            raise ValueError(f"unknown state {state!r} (one of {', '.join(TRIAL_STATES)})")
+        now = self.now_ns()
+        with self._lock:
+            ev = ControlEvent(state=state, server_time_ns=now, trial_index=trial_index,
+                              n_trials=n_trials, trial_id=trial_id, condition=condition,
+                              starts_at_ns=starts_at_ns if starts_at_ns is not None else now,
+                              ends_at_ns=until_ns, present=sorted(self._present),
+                              expected=expected if expected is not None else self._control.expected,
+                              message=message or None)
+            if state == "trial" and (self._state != "trial" or trial_index != self._trial_index):
+                self._order_sum[:] = 0.0
+                self._order_n = 0
+            self._state, self._trial_index, self._control = state, trial_index, ev
+            self._control_dirty = True
+        self._sink.put(keys.TOPIC_CONTROL, ev, now)
+        self._sink.put("/state", StateChange(state=state, server_time_ns=now, trial_index=trial_index,
+                                             ends_at_ns=until_ns), now)
+        return ev
+
+    @property
+    def state(self) -> str:
+        return self._state
+
+    def ask(self, pid: int, trial_index: int | None, options: list[int], text: str | None = None,
+            timeout_s: float = 30.0, labels: dict[int, str] | None = None) -> str:
+        """Send a questionnaire prompt to ``pid``; returns its question id. ``options``: slot
+        numbers (0 = none). Answers are acknowledged and collected by :meth:`take_answers`."""
+        now = self.now_ns()
+        with self._lock:
+            self._q_seq += 1
+            qid = f"t{trial_index if trial_index is not None else 'x'}-p{pid}-{self._q_seq}"
+            opts = [QuestionOption(value=int(o), label=(labels or {}).get(int(o), "none" if int(o) == 0
+                                                                          else f"ball {int(o)}"))
+                    for o in options]
+            prompt = QuestionnairePrompt(
+                participant=pid, question_id=qid, trial_index=trial_index,
+                text=text or "Do you think a virtual player played with you? Click the ball, or none.",
+                options=opts, server_time_ns=now, deadline_ns=now + int(timeout_s * 1e9))
+            self._questions[qid] = {"prompt": prompt, "answered": None, "last_sent": 0}
+        self._send_prompt(qid, now)
+        return qid
+
+    def take_answers(self) -> list[tuple[int, int | None, int, int]]:
+        """Drain the accepted answers: [(pid, trial_index, choice, received server ns)]."""
+        with self._lock:
+            out, self._answers = self._answers, []
+        return out
+
+    def open_questions(self) -> list[str]:
+        now = self.now_ns()
+        with self._lock:
+            return [q for q, d in self._questions.items()
+                    if d["answered"] is None and d["prompt"].deadline_ns > now]
+
+    def slot_identities(self, pid: int) -> list[str]:
+        """The current trial's slots of ``pid``'s view: index = slot - 1, "p<id>" or "avatar"."""
+        with self._lock:
+            return self._routing.identity_strings(pid) if self._routing else []
+
+    def live_order(self) -> tuple[float, float]:
+        """(⟨r_net⟩, ⟨r_tot⟩) over the ticks of the current trial in state "trial" so far."""
+        with self._lock:
+            if self._order_n == 0:
+                return math.nan, math.nan
+            m = self._order_sum / self._order_n
+            return float(m[0]), float(m[1])
+
+    def latency(self) -> dict[int, dict]:
+        """Per participant: last RTT and best clock offset (ns)."""
+        with self._lock:
+            return {p: {"rtt_ns": c.last_rtt_ns, "offset_ns": c.best_offset_ns}
+                    for p, c in self._clock_stats.items()}
+
+    def estimates(self) -> dict[int, tuple[float, float, float, float]]:
+        """pid -> (x, theta, amp_pos, amp_neg) of the last tick."""
+        with self._lock:
+            e = self._est
+            return {p: (float(self._x[r]), float(e.theta[r]), float(e.amp_p_pos[r]),
+                        float(e.amp_p_neg[r])) for p, r in self._rows.items()}
+
+    def stats(self) -> dict:
+        """Tick pacing, processing and input statistics (ns)."""
+        lat = np.asarray(self.pacer.lateness if self.pacer else [], float)
+        proc = np.asarray(self.proc_ns, float)
+        wait = np.asarray(self.wait_ns, float)
+
+        def pct(a, q):
+            return float(np.percentile(a, q)) if a.size else math.nan
+
+        return {
+            "ticks": self.tick, "missed_deadlines": self.pacer.missed if self.pacer else 0,
+            "late_p50_ns": pct(lat, 50), "late_p99_ns": pct(lat, 99), "late_max_ns": pct(lat, 100),
+            "proc_p50_ns": pct(proc, 50), "proc_p99_ns": pct(proc, 99),
+            "wait_p50_ns": pct(wait, 50), "wait_p99_ns": pct(wait, 99),
+            "accepted": self.gate.accepted, "rejected": dict(self.gate.counts),
+            "sink_errors": self._sink.errors, **{k: v for k, v in self.counts.items()},
+        }
+
+    # ------------------------------------------------------------------ zenoh callbacks (never block)
+    def _on_hand(self, sample) -> None:
+        recv = self.clock.now_ns()
+        key = str(sample.key_expr)
+        payload = sample.payload.to_bytes()
+        err = None
+        with self._gate_lock:
+            try:
+                s = self.gate.check(key, payload, recv)
+            except WireError as e:
+                err, count = e, self.gate.counts[e.kind]
+        if err is not None:
+            rec = RejectedInput(server_time_ns=recv, key=key, kind=err.kind, detail=err.detail,
+                                payload=payload[:512].decode("utf-8", "replace"), count=count)
+            self._sink.put(keys.TOPIC_REJECTED, rec, recv)
+            if err.kind == "duplicate_participant":
+                self._events.append(("taken", key, payload, recv))
+            return
+        with self._lock:
+            self._fresh[s.participant] = (s, recv)
+        self._sink.put(keys.TOPIC_HAND, s, recv)
+
+    def _on_answer(self, sample) -> None:
+        self._events.append(("answer", str(sample.key_expr), sample.payload.to_bytes(), self.clock.now_ns()))
+
+    def _on_pong(self, sample) -> None:
+        self._events.append(("pong", str(sample.key_expr), sample.payload.to_bytes(), self.clock.now_ns()))
+
+    def _on_presence(self, sample) -> None:
+        import zenoh
+
+        present = sample.kind == zenoh.SampleKind.PUT
+        self._events.append(("presence", str(sample.key_expr), present, self.clock.now_ns()))
+
+    # ------------------------------------------------------------------ tick thread
+    def _run(self) -> None:
+        self.pacer = TickPacer(self.tick_hz)
+        try:
+            while not self._stop.is_set():
+                k, deadline, late = self.pacer.wait(self._stop)
+                if self._stop.is_set():
+                    break
+                t0 = time.monotonic_ns()
+                try:
+                    self._tick(k)
+                except Exception:  # noqa: BLE001 - one bad tick must not end the session
+                    self.counts["tick_errors"] += 1
+                    if self.counts["tick_errors"] == 1:
+                        log.exception("tick %d failed (further failures counted)", k)
+                self.proc_ns.append(time.monotonic_ns() - t0)
+                if self.on_tick is not None:
+                    self.on_tick(k)
+        finally:
+            pass
+
+    def _row(self, pid: int) -> int:
+        r = self._rows.get(pid)
+        if r is None:
+            r = len(self._pids)
+            self._rows[pid] = r
+            self._pids.append(pid)
+            one = init_state(1, self.est_params)
+            self._est = PhaseEstimatorState(*(np.concatenate([getattr(self._est, f), getattr(one, f)])
+                                              for f in PhaseEstimatorState.__dataclass_fields__))
+            self._x = np.append(self._x, 0.0)
+            self._last_client_ns = np.append(self._last_client_ns, 0)
+            self._last_recv_ns = np.append(self._last_recv_ns, 0)
+        return r
+
+    def _reset_row(self, r: int) -> None:
+        n = self._est.n_samples.copy()
+        n[r] = 0
+        self._est = replace(self._est, n_samples=n)
+        self._last_client_ns[r] = 0
+
+    def _install_routing(self) -> None:
+        with self._lock:
+            pending, self._pending_routing = self._pending_routing, None
+        if pending is None:
+            return
+        routing, host, cfg = pending
+        self._routing, self._avatar = routing, host
+        self._trial_members = set(routing.spec.participants)
+        for p in routing.spec.participants:
+            self._row(p)
+        now = self.now_ns()
+        slots = {str(v): {str(i + 1): ident for i, ident in enumerate(routing.identity_strings(v))}
+                 for v in routing.slots}
+        self._sink.put(keys.TOPIC_TRIAL, cfg, now)
+        self._sink.put(keys.TOPIC_SLOTS, SlotAssignment(trial_index=routing.spec.trial_index,
+                                                        server_time_ns=now,
+                                                        slot_seed=routing.spec.slot_seed, slots=slots), now)
+        with self._lock:
+            self._order_sum[:] = 0.0
+            self._order_n = 0
+
+    def _tick(self, k: int) -> None:
+        wake_mono = time.monotonic_ns()
+        now = self.clock.to_server(wake_mono)
+        self.tick = k
+        if self._pending_routing is not None:
+            self._install_routing()
+        # events (presence, answers, pongs)
+        while self._events:
+            self._handle_event(self._events.popleft(), now)
+        with self._lock:
+            fresh, self._fresh = self._fresh, {}
+            state, trial_index = self._state, self._trial_index
+        # ---- Algorithm 1 on the latest sample of every participant
+        for pid in fresh:
+            self._row(pid)
+        n = len(self._pids)
+        active = np.zeros(n, bool)
+        dts = np.full(n, self.dt)
+        for pid, (s, recv) in fresh.items():
+            r = self._rows[pid]
+            active[r] = True
+            self._x[r] = s.x
+            if self._last_client_ns[r] and s.client_time_ns > self._last_client_ns[r]:
+                dts[r] = min(4 * self.dt, max(0.25 * self.dt, (s.client_time_ns - self._last_client_ns[r]) * 1e-9))
+            self._last_client_ns[r] = s.client_time_ns
+            self._last_recv_ns[r] = recv
+            self.wait_ns.append(now - recv)
+        if n:
+            dt_arg = dts if self.est_params.centre_time_constant_s is None else self.dt
+            self._est = estimator_step(self._est, self._x, dt_arg, self.est_params, active=active)
+        est = self._est
+        live = (est.n_samples > 0) & ((now - self._last_recv_ns) < self.stale_ns) if n else np.zeros(0, bool)
+        # ---- avatar
+        routing = self._routing
+        in_trial = state in BALL_STATES
+        av_step = None
+        members = [p for p in (routing.spec.participants if routing else ()) if p in self._rows]
+        if routing is not None and self._avatar is not None and in_trial and members:
+            rows = np.array([self._rows[p] for p in members])
+            obs = np.array([p in routing.avatar_observes for p in members]) & live[rows]
+            amp_mask = np.array([p in (routing.avatar_observes or routing.avatar_attach) for p in members]) & live[rows]
+            av_step = self._avatar.step(est.theta[rows], obs, est.amp_p_pos[rows], est.amp_p_neg[rows], amp_mask)
+            self._avatar_x = av_step.x
+        # ---- order parameters over the trial's live humans (the replaced one excluded)
+        r_net = r_tot = math.nan
+        if routing is not None and members:
+            hm = [p for p in members if p != routing.replaced and live[self._rows[p]]]
+            if hm:
+                th = est.theta[[self._rows[p] for p in hm]]
+                r_net = float(order_parameter(th[None, :])[0])
+                th_tot = np.append(th, self._avatar.theta) if (av_step is not None) else th
+                r_tot = float(order_parameter(th_tot[None, :])[0])
+                if state == "trial":
+                    with self._lock:
+                        self._order_sum += (r_net, r_tot)
+                        self._order_n += 1
+        self.last_r = (r_net, r_tot)
+        # ---- views
+        self._publish_views(k, now, state, trial_index, live)
+        # ---- records
+        if n:
+            pids = list(self._pids)
+            self._sink.put(keys.TOPIC_PHASES, PhaseEstimates.model_construct(
+                v=1, tick=k, server_time_ns=now, trial_index=trial_index, state=state, participants=pids,
+                x=self._x.tolist(), theta=est.theta.tolist(), amp_pos=est.amp_p_pos.tolist(),
+                amp_neg=est.amp_p_neg.tolist(), fresh=active.tolist(), r_net=r_net, r_tot=r_tot), now)
+        if av_step is not None:
+            self._sink.put(keys.TOPIC_AVATAR, AvatarState(
+                tick=k, server_time_ns=now, kind=self._avatar.kind, theta=av_step.theta,
+                omega=av_step.omega, x=av_step.x, amp_pos=av_step.amp_pos, amp_neg=av_step.amp_neg,
+                substeps=av_step.substeps, action=av_step.action, delta_omega=av_step.delta_omega,
+                q_values=av_step.q_values, xi=av_step.xi), now)
+        # ---- periodic: control, admission, pings, prompts, stats
+        self._periodic(now)
+
+    def _publish_views(self, k: int, now: int, state: str, trial_index, live: np.ndarray) -> None:
+        routing = self._routing
+        show = state in BALL_STATES
+        ti = "null" if trial_index is None else str(int(trial_index))
+        xs_str: dict[int | str, str] = {}
+        if show and routing is not None:
+            for p, r in self._rows.items():
+                if live[r]:
+                    xs_str[p] = _fmt(min(X_LIMIT, max(-X_LIMIT, self._x[r])))
+            if self._avatar is not None:
+                xs_str[AVATAR] = _fmt(self._avatar_x)
+        z = self._z
+        for pid in sorted(self._present):
+            balls: list[tuple[int, str]] = []
+            instr = "move"
+            if routing is not None and pid in routing.slots:
+                if pid == routing.replaced and show:
+                    instr = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
+                    instr = "rest" if instr == "rest" else "move"
+                if show:
+                    for slot, ident in enumerate(routing.slots[pid], start=1):
+                        xs = xs_str.get(ident)
+                        if xs is not None:
+                            balls.append((slot, xs))
+            body = ",".join(f'{{"slot":{s},"x":{x}}}' for s, x in balls)
+            payload = (f'{{"v":1,"participant":{pid},"tick":{k},"server_time_ns":{now},'
+                       f'"state":"{state}","trial_index":{ti},"balls":[{body}],'
+                       f'"instruction":"{instr}"}}').encode()
+            pub = self._view_pubs.get(pid)
+            if pub is None:
+                import zenoh
+                pub = self._view_pubs[pid] = z.declare_publisher(
+                    keys.view(self.session_id, pid), express=True,
+                    congestion_control=zenoh.CongestionControl.DROP)
+            pub.put(payload)
+            if self.record_views:
+                self._sink.put(keys.TOPIC_VIEW, _lazy_view(pid, k, now, state, trial_index, balls, instr), now)
+        self.counts["views_sent"] += len(self._present)
+
+    def _periodic(self, now: int) -> None:
+        if self._control_dirty or now - self._last_control_ns >= 1_000_000_000:
+            with self._lock:
+                ev = self._control.model_copy(update={"server_time_ns": now, "present": sorted(self._present)})
+                self._control_dirty = False
+            self._control_pub.put(encode(ev))
+            self._last_control_ns = now
+            for pid, adm in list(self._admission.items()):
+                if pid in self._present:
+                    self._z.put(keys.status(self.session_id, pid),
+                                encode(adm.model_copy(update={"server_time_ns": now})))
+        if now - self._last_ping_ns >= self.ping_ns:
+            self._last_ping_ns = now
+            self._ping_seq += 1
+            for pid in self._present:
+                t0 = self.now_ns()
+                self._pending_pings[(pid, self._ping_seq)] = t0
+                self._z.put(keys.clock_ping(self.session_id, pid),
+                            encode(ClockPing(participant=pid, seq=self._ping_seq, server_time_ns=t0)))
+            stale = [kk for kk in self._pending_pings if kk[1] < self._ping_seq - 20]
+            for kk in stale:
+                del self._pending_pings[kk]
+        for qid in self.open_questions():
+            d = self._questions[qid]
+            if now - d["last_sent"] >= 1_000_000_000:
+                self._send_prompt(qid, now)
+        if now - self._last_stats_ns >= 1_000_000_000:
+            self._last_stats_ns = now
+            lat = list(self.pacer.lateness)[-int(self.tick_hz):] if self.pacer else []
+            proc = list(self.proc_ns)[-int(self.tick_hz):]
+            self._sink.put(keys.TOPIC_TICK, TickStats(
+                server_time_ns=now, tick=self.tick, missed_deadlines=self.pacer.missed if self.pacer else 0,
+                late_p99_ns=int(np.percentile(lat, 99)) if lat else 0,
+                processing_p99_ns=int(np.percentile(proc, 99)) if proc else 0,
+                rejected_total=self.gate.rejected_total), now)
+
+    def _send_prompt(self, qid: str, now: int) -> None:
+        d = self._questions[qid]
+        d["last_sent"] = now
+        p: QuestionnairePrompt = d["prompt"]
+        if self._z is not None:
+            self._z.put(keys.prompt(self.session_id, p.participant), encode(p))
+        if d.get("recorded") is None:
+            d["recorded"] = True
+            self._sink.put(keys.TOPIC_PROMPT, p, now)
+
+    def _handle_event(self, ev, now: int) -> None:
+        kind, key, payload, recv = ev
+        if kind == "presence":
+            try:
+                pid = keys.participant_of(key)
+            except ValueError:
+                self.counts["bad_presence_key"] += 1
+                return
+            with self._lock:
+                was = pid in self._present
+                if payload:
+                    self._present.add(pid)
+                else:
+                    self._present.discard(pid)
+                self._control_dirty = True
+            if payload == was:
+                return
+            self._sink.put(keys.TOPIC_PRESENCE, Presence(participant=pid, present=payload,
+                                                         server_time_ns=recv), recv)
+            if payload:
+                r = self._row(pid)
+                self._reset_row(r)
+                self._admit(pid, now)
+                log.info("participant %d present", pid)
+            else:
+                with self._gate_lock:
+                    self.gate.forget(pid)
+                self._admission.pop(pid, None)
+                log.info("participant %d left", pid)
+        elif kind == "taken":
+            try:
+                pid = keys.participant_of(key)
+                from chronos_py.wire.messages import HandSample
+                inst = decode(payload, HandSample).instance
+            except (ValueError, WireError):
+                return
+            self._z.put(keys.status(self.session_id, pid), encode(Admission(
+                participant=pid, status="taken", instance=inst, server_time_ns=now,
+                message=f"participant {pid} is already being played by another client")))
+        elif kind == "pong":
+            try:
+                pid = keys.participant_of(key)
+                pong = decode(payload, ClockPong, where=key)
+            except (ValueError, WireError) as e:
+                self.counts["bad_pong"] += 1
+                if self.counts["bad_pong"] == 1:
+                    log.warning("bad clock pong on %s: %s", key, e)
+                return
+            t0 = self._pending_pings.pop((pid, pong.seq), None)
+            if t0 is None or t0 != pong.server_time_ns or pong.participant != pid:
+                self.counts["unmatched_pong"] += 1
+                return
+            cs = self._clock_stats.setdefault(pid, ClockStats())
+            rtt, off, rmin, obest = cs.add(t0, pong.client_receive_ns, pong.client_send_ns, recv)
+            self._sink.put(keys.TOPIC_LATENCY, LatencySample(
+                participant=pid, seq=pong.seq, server_time_ns=recv, rtt_ns=rtt, offset_ns=off,
+                rtt_min_ns=rmin, offset_best_ns=obest), recv)
+        elif kind == "answer":
+            self._handle_answer(key, payload, recv)
+
+    def _admit(self, pid: int, now: int) -> None:
+        roster = self.gate.roster
+        if roster is not None and pid not in roster:
+            adm = Admission(participant=pid, status="unknown_participant", server_time_ns=now,
+                            message=f"participant {pid} is not in this session (expected {sorted(roster)})")
+        elif self._state in BALL_STATES and pid not in self._trial_members:
+            adm = Admission(participant=pid, status="late_join", server_time_ns=now,
+                            message="a trial is running: you will play from the next one")
+        else:
+            adm = Admission(participant=pid, status="accepted", server_time_ns=now)
+        self._admission[pid] = adm
+        self._z.put(keys.status(self.session_id, pid), encode(adm))
+        self._sink.put(keys.TOPIC_ADMISSION, adm, now)
+
+    def _handle_answer(self, key: str, payload: bytes, recv: int) -> None:
+        try:
+            pid = keys.participant_of(key)
+            a = decode(payload, QuestionnaireAnswer, where=key)
+        except (ValueError, WireError) as e:
+            self.counts["bad_answer"] += 1
+            if self.counts["bad_answer"] == 1:
+                log.warning("bad questionnaire answer: %s", e)
+            return
+        self._sink.put(keys.TOPIC_ANSWER, a, recv)
+        reason = None
+        with self._lock:
+            d = self._questions.get(a.question_id)
+            if a.participant != pid:
+                reason = f"payload participant {a.participant} does not match the key's {pid}"
+            elif d is None or d["prompt"].participant != pid:
+                reason = f"unknown question {a.question_id!r}"
+            elif d["answered"] is not None:
+                if d["answered"] != a.choice:
+                    reason = f"already answered ({d['answered']})"
+            elif recv > d["prompt"].deadline_ns:
+                reason = "the question timed out"
+            elif a.choice not in {o.value for o in d["prompt"].options}:
+                reason = f"choice {a.choice} is not one of the options"
+            else:
+                d["answered"] = a.choice
+                self._answers.append((pid, d["prompt"].trial_index, a.choice, recv))
+        ack = AnswerAck(participant=pid, question_id=a.question_id, accepted=reason is None,
+                        reason=reason, server_time_ns=recv)
+        self._z.put(keys.ack(self.session_id, pid), encode(ack))
+        self._sink.put(keys.TOPIC_ACK, ack, recv)
+
+
+def _lazy_view(pid, k, now, state, trial_index, balls, instr):
+    def build():
+        return View.model_construct(
+            v=1, participant=pid, tick=k, server_time_ns=now, state=state, trial_index=trial_index,
+            balls=[BallSlot.model_construct(slot=s, x=float(x)) for s, x in balls], instruction=instr)
+    return build
