@@ -1,0 +1,110 @@
+"""chronos-analyze recordings/session.mcap --out analysis/ [--json]
+
+Analyse recorded sessions: per-trial <r_net>, <r_tot>, <rho_net>, <rho_tot> from the recorded
+phases, from Algorithm 1 re-run on the raw hand samples and from the offline Hilbert phase; per
+condition the paper's metric; exact one-sided Wilcoxon tests of each condition against P; z-tests
+of the questionnaire answers against the recorded chance level; the coupling c estimated per group
+and synthetic replications of every trial with it; one-way ANOVA synthetic vs real (Bonferroni).
+
+A folder argument analyses every ``*.mcap`` in it, one session = one group. ``--out DIR`` writes
+``report.md``, ``analysis.json`` and ``experiment_results.png``; ``--json`` prints the same numbers
+as JSON on stdout. Exit status 0, 2 on bad arguments or an unreadable recording.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from chronos_py.analysis.metrics import DEFAULT_WINDOW_S
+
+
+def _sessions(inputs: list[str]) -> list[Path]:
+    out: list[Path] = []
+    for s in inputs:
+        p = Path(s)
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise FileNotFoundError(f"{p}: no .mcap recordings in this folder")
+            out += found
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise FileNotFoundError(f"{p}: no such recording or folder")
+    return out
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="chronos-analyze", description=__doc__.split("\n\n")[1],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("sessions", nargs="+", help="session recordings (.mcap) or folders of them")
+    ap.add_argument("--out", help="folder for report.md, analysis.json and the figures")
+    ap.add_argument("--json", action="store_true", help="print the numbers as JSON on stdout")
+    ap.add_argument("--rho-window", type=float, default=DEFAULT_WINDOW_S, metavar="S",
+                    help=f"window T_w of the group synchronization index rho, s (default {DEFAULT_WINDOW_S})")
+    ap.add_argument("--replications", type=int, default=5, metavar="N",
+                    help="simulated replications per recorded trial (default 5; 0 = none)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the replications (default 0)")
+    ap.add_argument("--sim-dt", type=float, default=0.01, metavar="S",
+                    help="Euler step of the replications, s (default 0.01, the CA's training step)")
+    ap.add_argument("--coupling-source", choices=("auto", "recorded", "alg1", "hilbert"),
+                    default="auto", help="phases the coupling is estimated from (default auto)")
+    ap.add_argument("--jitter", type=float, default=None, metavar="SIGMA",
+                    help="per-step frequency jitter of the replications, rad/s (default: estimated)")
+    ap.add_argument("--no-figures", action="store_true", help="do not draw figures")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="chronos-analyze: %(message)s")
+    if args.rho_window <= 0 or args.sim_dt <= 0 or args.replications < 0:
+        print("chronos-analyze: --rho-window and --sim-dt must be > 0, --replications >= 0",
+              file=sys.stderr)
+        return 2
+    try:
+        paths = _sessions(args.sessions)
+    except FileNotFoundError as exc:
+        print(f"chronos-analyze: {exc}", file=sys.stderr)
+        return 2
+    from chronos_py.analysis.report import analyse_session, make_figures, render_markdown
+    from chronos_py.analysis.session import load_session
+
+    groups = []
+    for p in paths:
+        try:
+            session = load_session(p)
+        except Exception as exc:  # noqa: BLE001 - name the file and go on with the others
+            print(f"chronos-analyze: {p}: cannot read the recording: {type(exc).__name__}: {exc}",
+                  file=sys.stderr)
+            return 2
+        if not session.trials:
+            print(f"chronos-analyze: {p}: no trial found ({'; '.join(session.notes) or 'empty'})",
+                  file=sys.stderr)
+        groups.append(analyse_session(
+            session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,
+            sim_dt=args.sim_dt, coupling_source=args.coupling_source, jitter_std=args.jitter,
+            replicate=args.replications > 0))
+    result = {"groups": groups}
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        figs = [] if args.no_figures else make_figures(groups, out)
+        (out / "report.md").write_text(render_markdown(groups, figs), encoding="utf-8")
+        (out / "analysis.json").write_text(json.dumps(result, indent=1, allow_nan=False),
+                                           encoding="utf-8")
+        print(f"chronos-analyze: wrote {out / 'report.md'}", file=sys.stderr)
+    if args.json:
+        json.dump(result, sys.stdout, indent=1, allow_nan=False)
+        sys.stdout.write("\n")
+    elif not args.out:
+        sys.stdout.write(render_markdown(groups))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
