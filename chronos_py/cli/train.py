@@ -1,0 +1,92 @@
+"""chronos-train: train the CA's Q network by DQN and export it as a TorchScript policy.
+
+    chronos-train --config policies/ca_dqn_paper.yaml --out policies/ca_dqn_paper.pt
+
+Writes ``<out>.pt`` (TorchScript), ``<out>.json`` (metadata: kind, actions, dt, omega bounds,
+coupling normalization, the training config, seed, git commit, evaluation summary),
+``<out>.curves.csv`` and ``<out>.curves.png``. The YAML holds the fields of
+:class:`chronos_py.policy.trainer.TrainConfig` (``env:`` the fields of
+:class:`chronos_py.policy.env.EnvConfig`); ``--seed`` / ``--episodes`` override them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import yaml
+
+
+def load_config(path: str | Path, **overrides):
+    from chronos_py.policy.trainer import TrainConfig
+
+    p = Path(path)
+    try:
+        raw = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as exc:
+        raise ValueError(f"{p}: not valid YAML: {exc}") from None
+    if not isinstance(raw, dict):
+        raise ValueError(f"{p}: the config must be a mapping of TrainConfig fields")
+    raw.update({k: v for k, v in overrides.items() if v is not None})
+    try:
+        return TrainConfig.from_dict(raw)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{p}: {exc}") from None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="chronos-train", description=__doc__.split("\n")[0])
+    ap.add_argument("--config", required=True, help="training config YAML")
+    ap.add_argument("--out", required=True, help="output policy path (.pt)")
+    ap.add_argument("--seed", type=int, default=None, help="override the config's seed")
+    ap.add_argument("--episodes", type=int, default=None, help="override the number of episodes")
+    ap.add_argument("--eval-seconds", type=float, default=None,
+                    help="literature-group evaluation length for the metadata (0 = skip)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load_config(args.config, seed=args.seed, episodes=args.episodes,
+                          eval_seconds=args.eval_seconds)
+        out = Path(args.out)
+        if out.suffix != ".pt":
+            raise ValueError(f"--out must end in .pt, got {out.name!r}")
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"chronos-train: error: {exc}", file=sys.stderr)
+        return 2
+    from chronos_py.policy.export import build_metadata, save_policy
+    from chronos_py.policy.trainer import train, write_curves
+
+    res = train(cfg, progress=not args.no_progress)
+    summary = {"episodes": len(res.curves), "transitions": res.transitions,
+               "gradient_steps": res.gradient_steps, "wall_seconds": round(res.wall_seconds, 2),
+               "last_50_mean_r_net": float(sum(c["mean_r_net"] for c in res.curves[-50:]) / min(50, len(res.curves)))}
+    meta = build_metadata(kind=cfg.env.kind, dt=cfg.env.dt, omega_bounds=cfg.env.omega_bounds,
+                          normalization=cfg.env.normalization, training_config=cfg.to_dict(),
+                          seed=cfg.seed, name=out.stem,
+                          input_contract={"history_length": cfg.env.history_length,
+                                          "history_stride": cfg.env.history_stride},
+                          training_summary=summary)
+    save_policy(res.network, out, meta)
+    write_curves(res.curves, out.with_suffix(".curves.csv"), out.with_suffix(".curves.png"),
+                 title=f"{out.stem} (seed {cfg.seed})")
+    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({res.gradient_steps} gradient steps)",
+          file=sys.stderr)
+    if cfg.eval_seconds > 0:
+        from chronos_py.policy.export import update_metadata
+        from chronos_py.studies.evaluate_policy import evaluate_policy_file
+
+        report = evaluate_policy_file(out, seconds=cfg.eval_seconds, jitter_std=cfg.eval_jitter_std,
+                                      seed=cfg.seed)
+        update_metadata(out, evaluation=report["summary"])
+        print(json.dumps(report["summary"], indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
