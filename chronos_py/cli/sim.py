@@ -15,6 +15,12 @@ import sys
 SUBCOMMAND_MODULES: list[str] = [
     "chronos_py.studies.theorem_cli",
     "chronos_py.studies.evaluate_policy",
+    "chronos_py.studies.robustness",
+    "chronos_py.studies.literature_table",
+    "chronos_py.studies.frequency_sweep",
+    "chronos_py.studies.degree",
+    "chronos_py.studies.delay",
+    "chronos_py.studies.all_cli",
 ]
 
 

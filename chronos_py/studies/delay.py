@@ -1,0 +1,152 @@
+"""``chronos-sim delay``: the literature groups when humans react late (issue 10).
+
+    chronos-sim delay --quick --out results/delay
+
+Each literature group (ring, avatar connected to all, bidirectional, the group's per-edge gain,
+omega_i(k) ~ N(mean_i, sigma^2), theta(0) = pi/2, T = 300 s, 5 repetitions) with every human
+perceiving the others and the avatar tau seconds late (tau in {0, 0.1, 0.2, 0.3} s) while the
+avatar sees current phases. Conditions: no avatar, every CA (the ``--policy``, each shipped policy,
+the reference weights when given), the naive avatar and the best fixed frequency (a sweep, chosen
+afterwards). One batch per (group, tau) holds every avatar condition.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from chronos_py.profiles import LITERATURE_GROUPS, load_profile
+
+from . import common
+from .common import fmt_pct, md_table, pct
+from .runner import best_fixed, ca_conditions, fixed_condition, mean_std, run_group
+
+NAME = "delay"
+# Issue 10's numbers (authors' CA, group 1, sigma = 0.3, T = 300 s): a yardstick.
+ISSUE_GROUP1 = {0.0: {"paper CA pct": 66.0},
+                0.2: {"paper CA": 0.458, "none": 0.431, "naive": 0.623, "best fixed": 0.732,
+                      "best fixed omega": 5.0}}
+BAR_TAU, BAR_R_NET = 0.2, 0.70
+
+
+def sizes(quick: bool) -> dict:
+    if quick:
+        return dict(T=5.0, reps=2, taus=(0.0, 0.2), omegas=np.array([3.0, 4.5, 6.0]))
+    return dict(T=300.0, reps=5, taus=(0.0, 0.1, 0.2, 0.3), omegas=np.round(np.arange(1.0, 10.001, 0.1), 3))
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser(NAME, help="issue 10: literature groups x reaction delay tau, every avatar")
+    common.add_common_arguments(p)
+    p.add_argument("--jitter-std", type=float, default=None, help="per-step frequency std (rad/s)")
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    avatars = common.resolve_avatars(args)
+    out = run_study(args.out, avatars, quick=args.quick, seed=args.seed,
+                    jitter_std=args.jitter_std, progress=not args.no_progress)
+    print((out.out / "summary.md").read_text())
+    return 0
+
+
+def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progress=True,
+              groups=LITERATURE_GROUPS) -> common.StudyOutput:
+    t0 = time.perf_counter()
+    out = common.out_dir(out)
+    sz = sizes(quick)
+    labels = [a.label for a in avatars] + ["naive"]
+    rows, results = [], {}
+    for gi, g in enumerate(groups):
+        prof = load_profile(g)
+        results[g] = {}
+        for tau in sz["taus"]:
+            conds = ca_conditions(avatars) + ca_conditions([common.naive_avatar()]) + [
+                fixed_condition(sz["omegas"])]
+            run = run_group(prof, conds, sz["reps"], sz["T"], seed + 1000 * gi, jitter_std=jitter_std,
+                            delay_s=tau, desc=f"{g} tau={tau}", progress=progress)
+            res = {"none": dict(zip(("mean", "std"), mean_std(run.baseline.r_net)))}
+            for lab in labels:
+                res[lab] = dict(zip(("mean", "std"), mean_std(run.conditions[lab].r_net)))
+                res[lab]["r_tot"] = float(run.conditions[lab].r_tot.mean())
+            i, w = best_fixed(run.conditions["fixed"])
+            m, s = mean_std(run.conditions["fixed"].r_net[i])
+            res["best fixed"] = {"mean": m, "std": s, "omega": w}
+            results[g][tau] = res
+            for lab, v in res.items():
+                rows.append({"group": g, "tau_s": tau, "condition": lab, "r_net_mean": v["mean"],
+                             "r_net_std": v["std"], "pct_vs_none": pct(v["mean"], res["none"]["mean"])
+                             if lab != "none" else 0.0, "omega": v.get("omega")})
+    common.write_csv(out / "delay.csv", rows)
+    settings = {"T (s)": sz["T"], "repetitions": sz["reps"], "dt (s)": common.DT,
+                "tau (s)": list(sz["taus"]), "sigma (rad/s)": "profile (0.3)" if jitter_std is None else jitter_std,
+                "delay": "every human perceives others and the avatar tau late; the avatar sees current phases",
+                "fixed sweep (rad/s)": f"{sz['omegas'][0]:.1f} .. {sz['omegas'][-1]:.1f}, {len(sz['omegas'])} values",
+                "seed": seed, "quick": quick}
+    common.write_json(out / "delay.json", {"settings": settings,
+                                            "avatars": {a.label: a.source for a in avatars},
+                                            "results": {g: {str(t): v for t, v in r.items()} for g, r in results.items()},
+                                            "issue10_group1": ISSUE_GROUP1})
+    _figure(out, results, labels)
+    md = ["# Reaction delay (issue 10)", "", common.settings_block(settings),
+          "- avatars: " + "; ".join(f"{a.label} = {a.source}" for a in avatars), ""]
+    for g, r in results.items():
+        md += [f"## {g}", "", "⟨r_net⟩ (mean ± std over repetitions; % over no avatar):", ""]
+        hdr = ["τ (s)", "none"] + labels + ["best fixed (ω)"]
+        body = []
+        for tau, res in r.items():
+            base = res["none"]["mean"]
+            body.append([tau, f"{base:.3f}"] + [
+                f"{res[lab]['mean']:.3f} ± {res[lab]['std']:.3f} ({fmt_pct(pct(res[lab]['mean'], base))})"
+                for lab in labels] + [f"{res['best fixed']['mean']:.3f} ({res['best fixed']['omega']:.1f})"])
+        md += [md_table(hdr, body), ""]
+    g1 = results.get("alderisio2017_group1", {})
+    if g1:
+        md += ["## Against issue 10's numbers (group 1)", ""]
+        body = []
+        if 0.0 in g1:
+            ours = pct(g1[0.0][labels[0]]["mean"], g1[0.0]["none"]["mean"])
+            body.append(["τ = 0: paper CA % over none", "+66 %", f"{labels[0]}: {fmt_pct(ours)}", "—"])
+        if 0.2 in g1:
+            y = ISSUE_GROUP1[0.2]
+            r2 = g1[0.2]
+            for lab, key in (("none", "none"), (labels[0], "paper CA"), ("naive", "naive"), ("best fixed", "best fixed")):
+                body.append([f"τ = 0.2: ⟨r_net⟩ {lab}", f"{y[key]:.3f}", f"{r2[lab]['mean']:.3f}",
+                             f"{r2[lab]['mean'] - y[key]:+.3f}"])
+            body.append(["τ = 0.2: best fixed ω", f"{y['best fixed omega']:.1f}",
+                         f"{r2['best fixed']['omega']:.1f}", "—"])
+        md += [md_table(["quantity", "issue 10", "ours", "difference"], body), ""]
+    md += ["## The bar (issue 10): CA ≥ naive at every τ and group; ≥ 0.70 at τ = 0.2 in group 1", ""]
+    body = []
+    for lab in labels[:-1]:
+        ok_naive = all(r[t][lab]["mean"] >= r[t]["naive"]["mean"] for r in results.values() for t in r)
+        worst = min(r[t][lab]["mean"] - r[t]["naive"]["mean"] for r in results.values() for t in r)
+        v = g1.get(BAR_TAU, {}).get(lab, {}).get("mean") if g1 else None
+        body.append([lab, "yes" if ok_naive else "no", f"{worst:+.3f}",
+                     f"{v:.3f}" if v is not None else "—",
+                     ("yes" if v >= BAR_R_NET else "no") if v is not None else "—"])
+    md += [md_table(["CA", "≥ naive everywhere", "worst (CA − naive)", "group 1, τ = 0.2", "≥ 0.70"], body),
+           "", "![delay](delay.png)", ""]
+    (out / "summary.md").write_text("\n".join(md))
+    summ = {g: {str(t): {k: v["mean"] for k, v in res.items()} for t, res in r.items()} for g, r in results.items()}
+    return common.StudyOutput(NAME, out, summ, time.perf_counter() - t0)
+
+
+def _figure(out, results, labels) -> None:
+    plt = common.figure()
+    fig, axes = plt.subplots(1, len(results), figsize=(4.0 * len(results), 3.3), squeeze=False)
+    for ax, (g, r) in zip(axes[0], results.items()):
+        taus = list(r)
+        for lab in ["none"] + labels + ["best fixed"]:
+            m = np.array([r[t][lab]["mean"] for t in taus])
+            s = np.array([r[t][lab]["std"] for t in taus])
+            style = {"none": dict(color="gray"), "naive": dict(color="C0", ls=":"),
+                     "best fixed": dict(color="k", ls="--")}.get(lab, {})
+            ax.errorbar(taus, m, yerr=s, marker="o", ms=3, capsize=2, label=lab, **style)
+        ax.set_title(g, fontsize=9)
+        ax.set_xlabel("τ (s)")
+        ax.set_ylabel("⟨r_net⟩")
+    axes[0][0].legend(fontsize=7)
+    fig.tight_layout()
+    common.save_figure(fig, out / "delay.png")
