@@ -42,3 +42,22 @@ SESSION = register("/session", "chronos_py.protocol.records.SessionEvent", "runn
                    "session state changes: waiting for participants, started, resumed, finished, aborted")
 SOLO = register("/solo_frequency", "chronos_py.protocol.records.SoloFrequency", "runner",
                 "per participant: natural frequency estimated from the Solo trials (rad/s)")
+
+# Written by the coordinator (chronos_py.server), models in chronos_py.wire.
+_W, _R = "chronos_py.wire.messages.", "chronos_py.wire.records."
+register("/hand", _W + "HandSample", "coordinator", "every accepted hand sample as received; log time = receive time")
+register("/view", _W + "View", "coordinator", "every view sent to a participant (40 Hz each)")
+register("/control", _W + "ControlEvent", "coordinator", "session/trial state broadcast to the clients")
+register("/state", _R + "StateChange", "coordinator", "a state change as applied")
+register("/prompt", _W + "QuestionnairePrompt", "coordinator", "questionnaire prompt sent to a participant")
+register("/answer", _W + "QuestionnaireAnswer", "coordinator", "questionnaire answer received")
+register("/ack", _W + "AnswerAck", "coordinator", "the server's acknowledgement of an answer")
+register("/presence", _W + "Presence", "coordinator", "presence changes (liveliness tokens)")
+register("/admission", _W + "Admission", "coordinator", "admission status sent to a participant")
+register("/latency", _R + "LatencySample", "coordinator", "clock probe: round-trip time and clock offset per participant")
+register("/phases", _R + "PhaseEstimates", "coordinator", "per tick: positions, Algorithm 1 phases and amplitudes, r_net, r_tot")
+register("/avatar", _R + "AvatarState", "coordinator", "per tick with an avatar: theta_a, omega_a, x_a, action, Q-values, xi")
+register("/slots", _R + "SlotAssignment", "coordinator", "per trial: slot -> identity of every participant's view")
+register("/trial_config", _R + "TrialConfig", "coordinator", "the interaction set-up as applied by the coordinator")
+register("/rejected", _R + "RejectedInput", "coordinator", "a refused payload, its reason and the running count")
+register("/tick_stats", _R + "TickStats", "coordinator", "1 Hz tick pacing statistics")

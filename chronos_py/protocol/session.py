@@ -1,0 +1,348 @@
+"""A session: protocol + seeded schedule + recording file, new or resumed.
+
+    plan = prepare_session("demo.yaml", "recordings")                 # a new session
+    plan = prepare_session(None, "recordings", resume="recordings/S.mcap")   # continue S
+    with plan.open_recorder({"server": {"tick_hz": 40}}) as rec:
+        ...  run_protocol(coordinator, plan, rec)
+
+A new session gets an id ``<UTC time>-<6 hex>`` and the file ``<DIR>/<id>.mcap``. Resuming
+reads the given recording (finished, recovered, or cut short by ``kill -9``: the stream reader
+stops at its last complete chunk), takes its recorded protocol and schedule (not the current
+files), its Solo frequency estimates and which trials finished, and writes a new file
+``<DIR>/<id>.resume<k>.mcap`` of the same session id that starts at the first unfinished trial.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import platform
+import secrets
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from pydantic import BaseModel
+
+import chronos_py
+from chronos_py.recording import Recorder, RecordingReader
+
+from .schedule import Schedule, make_schedule
+from .spec import ProtocolError, ProtocolSpec, load_protocol, parse_protocol, resolve_policy_file, \
+    resolve_protocol
+
+TOPIC_SESSION = "/session"
+TOPIC_TRIAL = "/trial"
+TOPIC_QUESTIONNAIRE = "/questionnaire"
+TOPIC_SOLO = "/solo_frequency"
+
+
+class ResumeError(ValueError):
+    """A recording cannot be resumed (what and why)."""
+
+
+def new_session_id(now: datetime | None = None) -> str:
+    """``YYYYmmddTHHMMSSZ-xxxxxx`` (UTC time + 24 random bits; an identifier, not data)."""
+    now = now or datetime.now(timezone.utc)
+    return f"{now:%Y%m%dT%H%M%SZ}-{secrets.token_hex(3)}"
+
+
+def file_sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _git_commit() -> str | None:
+    root = Path(chronos_py.__file__).resolve().parent.parent
+    if not (root / ".git").exists():
+        return None
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def software_metadata() -> dict[str, str]:
+    import mcap
+    import numpy
+    import pydantic
+    info = {"chronos_py": chronos_py.__version__, "python": platform.python_version(),
+            "numpy": numpy.__version__, "pydantic": pydantic.VERSION,
+            "mcap": getattr(mcap, "__version__", "") or _dist_version("mcap")}
+    for mod in ("zenoh", "torch"):
+        v = _dist_version("eclipse-zenoh" if mod == "zenoh" else mod)
+        if v:
+            info[mod] = v
+    commit = _git_commit()
+    if commit:
+        info["git_commit"] = commit
+    return info
+
+
+def _dist_version(name: str) -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return ""
+
+
+def host_metadata() -> dict[str, str]:
+    return {"hostname": socket.gethostname(), "platform": platform.platform(),
+            "machine": platform.machine(), "pid": str(os.getpid()),
+            "cpu_count": str(os.cpu_count() or 0)}
+
+
+def policy_metadata(spec: ProtocolSpec, spec_file: Path | None) -> dict[str, dict]:
+    """Per protocol policy: resolved file name, SHA-256 and its metadata JSON (if beside it).
+
+    Raises ProtocolError when a policy file cannot be found (before the session starts)."""
+    out: dict[str, dict] = {}
+    for name, p in spec.policies.items():
+        try:
+            path = resolve_policy_file(spec_file, p.file)
+        except FileNotFoundError as exc:
+            raise ProtocolError(str(spec_file or "<protocol>"),
+                                [(None, f"policies.{name}.file", str(exc))]) from None
+        meta_path = path.with_suffix(".json")
+        meta = None
+        if meta_path.exists():
+            try:
+                meta = json.loads(meta_path.read_text())
+            except (OSError, ValueError) as exc:
+                meta = {"error": f"unreadable metadata: {exc}"}
+        out[name] = {"file": path.name, "path": str(path), "sha256": file_sha256(path),
+                     "metadata": meta}
+    return out
+
+
+@dataclass
+class ResumeState:
+    """What a previous part of the session left: finished trials and Solo estimates."""
+
+    source: Path
+    part: int
+    completed: set[int] = field(default_factory=set)
+    solo: dict[int, dict[int, float]] = field(default_factory=dict)  # pid -> {trial: rad/s}
+    truncated: bool = False
+
+
+@dataclass
+class SessionPlan:
+    protocol: ProtocolSpec
+    protocol_text: str
+    protocol_file: Path | None
+    schedule: Schedule
+    session_id: str
+    record_dir: Path
+    recording_path: Path
+    part: int = 0
+    resume: ResumeState | None = None
+    policies: dict[str, dict] = field(default_factory=dict)
+
+    @property
+    def completed(self) -> set[int]:
+        return set(self.resume.completed) if self.resume else set()
+
+    @property
+    def first_trial(self) -> int | None:
+        """Index of the first trial still to run (None: all done)."""
+        done = self.completed
+        for t in self.schedule.trials:
+            if t.index not in done:
+                return t.index
+        return None
+
+    @property
+    def participants(self) -> int:
+        return self.protocol.participants
+
+    def policy_path(self, name: str) -> str:
+        return self.policies[name]["path"]
+
+    def metadata(self) -> dict[str, dict[str, object]]:
+        spec = self.protocol
+        return {
+            "session": {"session_id": self.session_id, "part": str(self.part),
+                        "protocol": spec.name,
+                        "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                        "previous_file": self.resume.source.name if self.resume else "",
+                        "completed_before": sorted(self.completed),
+                        "first_trial": "" if self.first_trial is None else str(self.first_trial)},
+            "protocol": {"name": spec.name,
+                         "file": self.protocol_file.name if self.protocol_file else "",
+                         "sha256": hashlib.sha256(self.protocol_text.encode()).hexdigest(),
+                         "yaml": self.protocol_text, "json": spec.model_dump_json()},
+            "schedule": {"seed": str(self.schedule.seed), "n_trials": str(len(self.schedule)),
+                         "json": self.schedule.model_dump_json()},
+            "roster": {"expected": spec.ids, "participants": str(spec.participants),
+                       "json": json.dumps({"expected": spec.ids})},
+            "policies": {"json": json.dumps(self.policies, default=str)},
+            "software": software_metadata(),
+            "host": host_metadata(),
+        }
+
+    def open_recorder(self, extra_metadata: dict[str, dict[str, object]] | None = None,
+                      **recorder_kw) -> "SessionRecorder":
+        """Create the session's recording file and write its metadata records."""
+        rec = SessionRecorder(self.recording_path, session_id="", **recorder_kw)
+        try:
+            rec.session_id = self.session_id
+            for name, data in self.metadata().items():
+                rec.add_metadata(name, data)
+            for name, data in (extra_metadata or {}).items():
+                rec.add_metadata(name, data)
+        except BaseException:
+            rec.close()
+            raise
+        return rec
+
+
+class SessionRecorder(Recorder):
+    """A :class:`Recorder` with taps: callbacks that see the messages of a topic after they are
+    written (the runner taps ``/phases`` for the Solo frequencies). A failing tap is counted."""
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self._taps: dict[str, list] = {}
+
+    def add_tap(self, topic: str, fn) -> None:
+        self._taps.setdefault(topic, []).append(fn)
+
+    def remove_tap(self, topic: str, fn) -> None:
+        if fn in self._taps.get(topic, []):
+            self._taps[topic].remove(fn)
+
+    def write(self, topic: str, message: BaseModel, log_time_ns: int | None = None,
+              publish_time_ns: int | None = None) -> bool:
+        ok = super().write(topic, message, log_time_ns, publish_time_ns)
+        for fn in list(self._taps.get(topic, ())):
+            try:
+                fn(message)
+            except Exception as exc:  # noqa: BLE001
+                self._error(f"<tap {topic}>", exc)
+        return ok
+
+    __call__ = write
+
+
+def read_resume_state(path: Path) -> tuple[RecordingReader, ResumeState]:
+    """Read what a recording (part k of a session) says about finished trials and Solo estimates."""
+    from .records import SoloFrequency, TrialEvent
+    if not path.exists():
+        raise ResumeError(f"cannot resume: {path} does not exist")
+    try:
+        r = RecordingReader(path)
+    except Exception as exc:  # noqa: BLE001
+        raise ResumeError(f"cannot resume from {path}: not a readable recording ({exc})") from None
+    for name in ("session", "protocol", "schedule"):
+        if name not in r.metadata:
+            raise ResumeError(f"cannot resume from {path}: it has no {name!r} metadata record "
+                              "(not a chronos-server session recording, or cut before its start)")
+    meta = r.metadata["session"]
+    try:
+        part = int(meta.get("part", "0"))
+        completed = set(json.loads(meta.get("completed_before", "[]")))
+    except ValueError as exc:
+        raise ResumeError(f"cannot resume from {path}: bad session metadata ({exc})") from None
+    state = ResumeState(source=path, part=part, completed=completed, truncated=r.truncated)
+    for m in r.messages([TOPIC_TRIAL, TOPIC_SOLO]):
+        msg = m.message
+        if isinstance(msg, TrialEvent) and msg.event == "stopped":
+            state.completed.add(msg.trial_index)
+        elif isinstance(msg, SoloFrequency):
+            state.solo[msg.participant] = dict(zip(msg.trials, msg.per_trial))
+    return r, state
+
+
+def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recordings",
+                    resume: str | Path | None = None, seed: int | None = None) -> SessionPlan:
+    """Load/resolve everything a session needs before any network is opened.
+
+    protocol: a path or a bundled bare name (ignored when resuming: the recorded protocol is
+    used, a warning is printed if it names another one). seed: schedule seed override (new
+    sessions only). Raises ProtocolError / ResumeError with a clear message.
+    """
+    record_dir = Path(record_dir)
+    if resume is not None:
+        src = Path(resume)
+        reader, state = read_resume_state(src)
+        text = reader.metadata["protocol"].get("yaml", "")
+        spec = parse_protocol(text, f"{src.name} (recorded protocol)")
+        schedule = Schedule.model_validate_json(reader.metadata["schedule"]["json"])
+        if protocol is not None:
+            try:
+                named = load_protocol(protocol).name
+            except (ProtocolError, FileNotFoundError):
+                named = str(protocol)
+            if named != spec.name:
+                print(f"chronos-server: resuming {src.name}: using its recorded protocol "
+                      f"{spec.name!r}, not {named!r}", file=sys.stderr)
+        if seed is not None and int(seed) != schedule.seed:
+            print(f"chronos-server: resuming: the recorded schedule (seed {schedule.seed}) is kept; "
+                  f"--seed {seed} ignored", file=sys.stderr)
+        sid = reader.session_id
+        if not sid:
+            raise ResumeError(f"cannot resume from {src}: no session id in it")
+        part = state.part + 1
+        proto_file = None
+        orig = reader.metadata["protocol"].get("file", "")
+        if orig:
+            try:
+                proto_file = resolve_protocol(orig)
+            except FileNotFoundError:
+                proto_file = None
+        path = record_dir / f"{sid}.resume{part}.mcap"
+        k = part
+        while path.exists():  # never overwrite: a second resume of the same part gets a new name
+            k += 1
+            path = record_dir / f"{sid}.resume{part}-{k}.mcap"
+        plan = SessionPlan(spec, text, proto_file, schedule, sid, record_dir, path, part, state)
+        try:
+            plan.policies = policy_metadata(spec, proto_file)
+        except ProtocolError:
+            # the protocol's folder is unknown now: use the recorded policy files if unchanged
+            recorded = json.loads(reader.metadata.get("policies", {}).get("json", "{}"))
+            for name, info in recorded.items():
+                p = Path(info.get("path", ""))
+                if not p.exists() or file_sha256(p) != info.get("sha256"):
+                    raise ResumeError(f"cannot resume: policy {name!r} ({info.get('file')}) is not "
+                                      "where the recording says, or has changed") from None
+            plan.policies = recorded
+    else:
+        if protocol is None:
+            raise ProtocolError("<none>", [(None, "", "no protocol given (--protocol NAME|PATH)")])
+        try:
+            proto_file = resolve_protocol(protocol)
+        except FileNotFoundError as exc:
+            raise ProtocolError(str(protocol), [(None, "", str(exc))]) from None
+        spec = load_protocol(proto_file)
+        text = proto_file.read_text(encoding="utf-8")
+        schedule = make_schedule(spec, seed)
+        sid = new_session_id()
+        plan = SessionPlan(spec, text, proto_file, schedule, sid, record_dir, record_dir / f"{sid}.mcap")
+        plan.policies = policy_metadata(spec, plan.protocol_file)
+    check_record_dir(record_dir)
+    return plan
+
+
+def check_record_dir(record_dir: Path) -> None:
+    """A clear error now (not mid-session) if the folder cannot be created or written."""
+    try:
+        record_dir.mkdir(parents=True, exist_ok=True)
+        probe = record_dir / f".write-test-{os.getpid()}-{time.monotonic_ns()}"
+        with open(probe, "wb") as f:
+            f.write(b"x" * 4096)
+        probe.unlink()
+    except OSError as exc:
+        raise OSError(f"recording folder {record_dir} is not writable: {exc}") from None
