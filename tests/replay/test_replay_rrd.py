@@ -1,0 +1,89 @@
+"""chronos-replay and the live sink: the .rrd read back with rerun.chunk.RrdReader."""
+
+from collections import Counter, defaultdict
+
+import pytest
+from rerun.chunk import RrdReader
+
+from chronos_py.cli import replay
+from chronos_py.recording import RecordingReader
+from chronos_py.replay.live import LiveRerunSink
+
+
+def _read(path):
+    rows, timelines = Counter(), defaultdict(set)
+    for ch in RrdReader(str(path)).stream().to_chunks():
+        if ch.is_static:
+            continue
+        rows[ch.entity_path] += ch.num_rows
+        timelines[ch.entity_path].update(ch.timeline_names)
+    return rows, timelines
+
+
+def _counts(path):
+    rec = RecordingReader(path, typed=False)
+    views = Counter(m.message["participant"] for m in rec.messages(["/view"]))
+    return rec.message_counts, views
+
+
+@pytest.fixture(scope="module")
+def counts(simulated_recording):
+    return _counts(simulated_recording)
+
+
+@pytest.fixture(scope="module")
+def short_recording(tmp_path_factory):
+    from chronos_py.analysis.simulated_session import write_simulated_session
+
+    return write_simulated_session(tmp_path_factory.mktemp("short") / "short.mcap", seed=2,
+                                   conditions=("Solo", "P", "CA"), trial_s=1.5, rest_s=0.25)
+
+
+def _check(rows, timelines, counts, n_trials=12, avatar_trial=3):
+    msgs, views = counts
+    n_ticks = msgs["/phases"]
+    assert rows["/order/r_net"] == n_ticks and rows["/order/r_tot"] == n_ticks
+    for p in range(1, 6):
+        assert rows[f"/participants/p{p}/position"] == n_ticks
+        assert rows[f"/participants/p{p}/phase"] == n_ticks
+        assert rows[f"/views/p{p}"] == views[p]
+    for e in ("/avatar/position", "/avatar/phase", "/avatar/omega"):
+        assert rows[e] == msgs["/avatar"]
+    assert rows["/events/questionnaire"] == msgs["/questionnaire"]
+    assert rows["/events"] >= 3 * n_trials  # countdown, trial, rest for each trial
+    trial_tl = {f"trial_{k:02d}" for k in range(n_trials)}
+    assert trial_tl <= timelines["/order/r_net"]
+    assert {"wall_clock", "tick"} <= timelines["/participants/p1/phase"]
+    assert f"trial_{avatar_trial:02d}" in timelines["/avatar/omega"]  # a CA trial
+
+
+def test_replay_file_entities_and_rows(simulated_recording, tmp_path, counts, capsys):
+    out = tmp_path / "s.rrd"
+    assert replay.main([str(simulated_recording), "--save", str(out)]) == 0
+    assert "12 trials" in capsys.readouterr().out
+    rows, timelines = _read(out)
+    _check(rows, timelines, counts)
+
+
+def test_live_sink_logs_the_same_entities(short_recording, tmp_path):
+    out = tmp_path / "live.rrd"
+    rec = RecordingReader(short_recording)  # typed: the sink gets pydantic models, as live
+    with LiveRerunSink(save=out) as live:
+        for m in rec.messages():
+            live(m.topic, m.message, m.log_time_ns)
+        live("/phases", {"broken": True}, 0)  # a bad record is counted, never raised
+    assert live.errors["/phases"] == 1
+    rows, timelines = _read(out)
+    _check(rows, timelines, _counts(short_recording), n_trials=3, avatar_trial=2)
+    # the file replay of the same recording gives the same rows
+    assert replay.main([str(short_recording), "--save", str(tmp_path / "file.rrd")]) == 0
+    assert _read(tmp_path / "file.rrd")[0] == rows
+
+
+def test_replay_bad_arguments(tmp_path, capsys):
+    assert replay.main([str(tmp_path / "nope.mcap"), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert "no such recording" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        replay.main([str(tmp_path / "nope.mcap")])  # an output is required
+    with pytest.raises(ValueError, match="spawn"):
+        LiveRerunSink()
