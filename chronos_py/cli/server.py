@@ -223,8 +223,14 @@ def main(argv: list[str] | None = None) -> int:
             recorder = Recorder(rec_path, session_id=session)
             print(f"recording to {rec_path}", flush=True)
         sink, live = _live_sink(args, recorder)
-        with Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
-                         tick_hz=args.tick_hz, avatar_integration=args.avatar_integration) as coord:
+        coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
+                            tick_hz=args.tick_hz, avatar_integration=args.avatar_integration)
+        if plan is None and args.avatar == "ca":
+            coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
+        elif plan is not None and hasattr(plan, "policies"):
+            for pol in plan.policies():
+                coord.preload_policy(pol)
+        with coord:
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
                 synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)

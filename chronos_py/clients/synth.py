@@ -14,7 +14,8 @@ Each synthetic human (one per participant id):
 - moves its hand to x = A⁺ cos θ when cos θ ≥ 0, A⁻ cos θ otherwise (asymmetric half-cycle
   amplitudes) plus Gaussian motor noise, clipped to [-5, 5], and publishes it at 40 Hz.
 
-It waits still at its initial phase until the first countdown/trial; it holds still (x = 0) when
+It waits still at its initial phase until the first countdown/trial view arrives (the start
+is not delayed, only the perception of the balls); it holds still (x = 0) when
 its view says "rest"; it answers each questionnaire prompt with a seeded random option after
 ``answer_delay_s``, and re-sends until acknowledged. Everything random is seeded by
 ``(seed, participant id)``.
@@ -125,6 +126,8 @@ class SyntheticHuman:
         if self.p.reaction_delay_jitter_s:
             d = max(0.0, d + self.p.reaction_delay_jitter_s * float(self.rng.standard_normal()))
         self._views.append((t_ns + int(d * 1e9), view))
+        if view.state in MOVING_STATES:
+            self.started = True  # the countdown is heard at once; the balls are perceived late
 
     def _perceived(self, t_ns: int) -> View | None:
         v = None
@@ -140,8 +143,6 @@ class SyntheticHuman:
         if v is not None:
             self.state, self.instruction = v.state, v.instruction
         moving = self.state in MOVING_STATES
-        if moving:
-            self.started = True
         if self.instruction == "rest" and moving:
             return 0.0
         coupling = 0.0

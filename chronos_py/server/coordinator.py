@@ -262,10 +262,7 @@ class Coordinator:
             if av.kind == "ca":
                 if not av.policy:
                     raise ValueError("a CA avatar needs a policy (path or bundled name)")
-                pol = self._policy_cache.get(av.policy)
-                if pol is None:
-                    _, pol = load_policy_controller(av.policy)
-                    self._policy_cache[av.policy] = pol
+                pol = self.preload_policy(av.policy)
                 ctrl = pol.make_controller(initial_omega=av.initial_omega)
                 policy_dt = float(pol.dt)
                 policy_name = str(getattr(pol, "path", av.policy))
@@ -295,6 +292,21 @@ class Coordinator:
         if self._thread is None:
             self._install_routing()
         return routing
+
+    def preload_policy(self, policy: str):
+        """Load (and warm up) a TorchScript policy now, so that ``apply_trial`` does not stall.
+
+        Call it before the session starts for every policy the session will use: importing torch
+        and the first TorchScript calls take seconds and hold the GIL (the tick would starve).
+        """
+        pol = self._policy_cache.get(policy)
+        if pol is None:
+            _, pol = load_policy_controller(policy)
+            xi = np.zeros((1, pol.input_dim), np.float32)
+            for _ in range(5):  # TorchScript's profiling executor optimizes on the first calls
+                pol.q_values(xi)
+            self._policy_cache[policy] = pol
+        return pol
 
     def set_state(self, state: str, trial_index: int | None = None, until_ns: int | None = None,
                   message: str = "", *, n_trials: int | None = None, condition: str | None = None,

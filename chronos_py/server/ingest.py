@@ -45,7 +45,7 @@ class InputGate:
 
     roster: set[int] | None = None
     rate_limit_hz: float = 80.0
-    burst: float = 20.0
+    burst: float = 40.0
     instance_timeout_ns: int = 1_000_000_000
     counts: Counter = field(default_factory=Counter)
     accepted: int = 0

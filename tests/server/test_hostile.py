@@ -1,0 +1,98 @@
+"""A hostile publisher on the session's keys: rejected, counted, logged once per kind, harmless."""
+
+import json
+import logging
+import threading
+import time
+from collections import Counter, defaultdict
+
+import pytest
+import zenoh
+
+from chronos_py.clients.synth import SynthRunner, default_humans
+from chronos_py.server import Coordinator, TrialSpec
+from chronos_py.wire import keys
+
+from server_helpers import client_config, router_config, wait_for
+
+pytestmark = pytest.mark.integration
+
+
+def hand(pid, seq, x=0.5, **kw):
+    d = dict(v=1, participant=pid, seq=seq, client_time_ns=seq, x=x, device="other")
+    d.update(kw)
+    return json.dumps(d).encode()
+
+
+def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
+    caplog.set_level(logging.WARNING, logger="chronos.server.ingest")
+    hand_count = Counter()
+    rejected = []
+
+    def sink(topic, msg, t):
+        if topic == "/hand":
+            hand_count[msg.participant] += 1
+        elif topic == "/rejected":
+            rejected.append(msg)
+
+    with Coordinator(session="t", zenoh_config=router_config(port), sink=sink, roster={1, 2, 3}) as coord:
+        runner = SynthRunner(default_humans([1, 2], seed=1), client_config(port), session="t", seed=1,
+                             duration_s=4.0)
+        with runner:
+            th = threading.Thread(target=runner.run)
+            th.start()
+            assert wait_for(lambda: coord.present() == {1, 2})
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="complete", trial_index=0))
+            coord.set_state("trial", 0)
+            time.sleep(0.5)
+            views_before = runner.views_received
+            ticks_before, t_before = coord.tick, time.monotonic()
+            hz = zenoh.open(client_config(port))
+            try:
+                k = lambda p: keys.hand("t", p)  # noqa: E731
+                bad = [
+                    (k(3), b"{this is not json"),                                   # malformed
+                    (k(3), hand(3, 1, x="left")),                                   # wrong type
+                    (k(3), hand(3, 2, seq_extra=1)),                                # unknown field
+                    (k(3), b'{"v":1,"participant":3,"seq":3,"client_time_ns":0,"x":NaN}'),
+                    (k(3), b'{"v":1,"participant":3,"seq":4,"client_time_ns":0,"x":-Infinity}'),
+                    (k(3), hand(3, 5, x=12.0)),                                     # out of range
+                    (k(3), hand(3, 6, v=7)),                                        # wrong version
+                    (k(9), hand(9, 0)),                                             # unknown participant
+                    (k(3), hand(2, 0)),                                             # id mismatch
+                    ("chronos/t/hand/abc", hand(3, 0)),                             # bad key
+                    (k(1), hand(1, 10**9, instance=4242)),                          # duplicate id
+                    (k(3), hand(3, 50)), (k(3), hand(3, 50)), (k(3), hand(3, 20)),  # replay, out of order
+                ]
+                for key, payload in bad:
+                    hz.put(key, payload)
+                    time.sleep(0.01)
+                # a 10x flood (400 samples/s for one second) as participant 3
+                t0 = time.monotonic()
+                for i in range(400):
+                    hz.put(k(3), hand(3, 100 + i))
+                    time.sleep(max(0.0, t0 + (i + 1) * 0.0025 - time.monotonic()))
+                time.sleep(0.5)
+                ticks_after, t_after = coord.tick, time.monotonic()
+            finally:
+                hz.close()
+            th.join()
+        st = coord.stats()
+    counts = st["rejected"]
+    for kind in ("malformed_json", "invalid", "non_finite", "out_of_range", "wrong_version",
+                 "unknown_participant", "participant_mismatch", "bad_key", "duplicate_participant",
+                 "replayed_seq", "flood"):
+        assert counts.get(kind, 0) >= 1, (kind, counts)
+        logged = [r for r in caplog.records if f"rejected input ({kind})" in r.getMessage()]
+        assert len(logged) == 1, (kind, len(logged))
+    assert counts["non_finite"] == 2 and counts["replayed_seq"] == 2
+    assert counts["flood"] >= 250  # 400 sent, ~80/s + a burst of 20 let through
+    assert len(rejected) == sum(counts.values())  # every rejection is recorded
+    # the legitimate participants lost nothing and kept receiving views at 40 Hz
+    for pid in (1, 2):
+        sent = runner.sent // 2
+        assert hand_count[pid] >= sent - 2, (pid, hand_count[pid], sent)
+    elapsed = t_after - t_before
+    assert runner.views_received - views_before >= 2 * 40 * elapsed * 0.9
+    assert ticks_after - ticks_before >= 40 * elapsed * 0.95
+    assert st["missed_deadlines"] <= 2

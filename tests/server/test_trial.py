@@ -1,0 +1,75 @@
+import numpy as np
+import pytest
+
+from chronos_py.server.trial import (AVATAR, AvatarSpec, TrialSpec, build_routing, from_setup,
+                                     parse_participants)
+
+
+def test_ring_slots_are_neighbours_shuffled_and_stable():
+    spec = TrialSpec(participants=(1, 2, 3, 4, 5), graph="ring", slot_seed=7)
+    r1, r2 = build_routing(spec), build_routing(spec)
+    assert r1.slots == r2.slots  # stable for the same seed
+    for viewer, seen in r1.slots.items():
+        assert sorted(seen) == sorted([(viewer - 2) % 5 + 1, viewer % 5 + 1])
+    # reshuffled between trials: some viewer's order changes over a few seeds
+    orders = {tuple(build_routing(TrialSpec(participants=(1, 2, 3, 4, 5), graph="ring",
+                                            slot_seed=s)).slots[1]) for s in range(10)}
+    assert len(orders) == 2
+
+
+def test_avatar_attached_to_all_and_identity_strings():
+    spec = TrialSpec(participants=(1, 2, 3), graph="complete", slot_seed=1, avatar=AvatarSpec(kind="naive"))
+    r = build_routing(spec)
+    for v in (1, 2, 3):
+        assert len(r.slots[v]) == 3 and AVATAR in r.slots[v]
+        ids = r.identity_strings(v)
+        assert "avatar" in ids and f"p{v}" not in ids
+    assert set(r.avatar_observes) == {1, 2, 3}
+
+
+def test_replaced_participant():
+    spec = TrialSpec(participants=(1, 2, 3, 4, 5), graph="ring",
+                     avatar=AvatarSpec(kind="ca", policy="x", replaces=3))
+    r = build_routing(spec)
+    assert r.replaced == 3 and r.slots[3] == []
+    assert set(r.avatar_attach) == {2, 4}  # those who saw participant 3 now see the avatar
+    assert set(r.avatar_observes) == {2, 4}  # the avatar sees whom 3 saw
+    for v in (2, 4):
+        assert AVATAR in r.slots[v] and 3 not in r.slots[v]
+    for v in (1, 5):
+        assert AVATAR not in r.slots[v]
+
+
+def test_pacemaker_observes_nobody_and_custom_graph():
+    spec = TrialSpec(participants=(4, 9), adjacency=((0, 1), (0, 0)), graph="custom",
+                     avatar=AvatarSpec(kind="fixed", fixed_omega=4.0, mode="pacemaker", attach=(9,)))
+    r = build_routing(spec)
+    assert r.slots[4] == [9] and r.slots[9] == [AVATAR] and r.avatar_observes == ()
+
+
+def test_from_setup_duck_typed():
+    class Av:
+        kind, policy, fixed_omega, attach, mode, replaces = "naive", None, None, [1, 2], "bidirectional", None
+        replaced_behaviour, naive_coefficient = "rest", 0.25
+
+    class Setup:
+        trial_index, condition, participant_ids = 3, "NA", [1, 2]
+        graph_adjacency = [[0, 1], [1, 0]]
+        avatar, slot_seed = Av(), 11
+
+    spec = from_setup(Setup())
+    assert spec.participants == (1, 2) and spec.trial_index == 3 and spec.slot_seed == 11
+    assert spec.avatar.kind == "naive" and spec.avatar.attach == (1, 2)
+    assert np.array_equal(spec.matrix(), [[0, 1], [1, 0]])
+
+
+def test_errors():
+    with pytest.raises(ValueError, match="replaces participant 9"):
+        build_routing(TrialSpec(participants=(1, 2), avatar=AvatarSpec(kind="naive", replaces=9)))
+    with pytest.raises(ValueError, match="repeat"):
+        build_routing(TrialSpec(participants=(1, 1)))
+    assert parse_participants("3") == [1, 2, 3]
+    assert parse_participants("2-4,7") == [2, 3, 4, 7]
+    for bad in ("0", "a", "3-1", "1,1"):
+        with pytest.raises(ValueError):
+            parse_participants(bad)
