@@ -134,9 +134,16 @@ class Policy:
                                self.metadata["input_contract"], initial_omega)
 
 
-def load_policy(path: str | Path) -> Policy:
-    """Load ``path`` (.pt, or a bare name bundled in ``policies/``) and its ``.json`` metadata."""
+def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
+    """Load ``path`` (.pt, or a bare name bundled in ``policies/``) and its ``.json`` metadata.
+
+    ``threads``: torch's intra-op thread count is set to this (process-wide) - one thread is the
+    fastest for these tiny nets and avoids 10-100x slow-downs on a busy machine; None leaves it.
+    """
     import torch
+
+    if threads is not None:
+        torch.set_num_threads(int(threads))
 
     try:
         p = resources.find("policies", path)
