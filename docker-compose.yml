@@ -58,23 +58,23 @@ services:
 
   synth-1:
     <<: *synthetic-human
-    command: [chronos-synth, --participants, "1", --profile, ring5_uniform_4pm0.6, --seed, "7",
+    command: [chronos-synth, --participants, "1-1", --profile, ring5_uniform_4pm0.6, --seed, "7",
               --session, demo, --connect, "tcp/server:7447", --no-multicast-scouting]
   synth-2:
     <<: *synthetic-human
-    command: [chronos-synth, --participants, "2", --profile, ring5_uniform_4pm0.6, --seed, "7",
+    command: [chronos-synth, --participants, "2-2", --profile, ring5_uniform_4pm0.6, --seed, "7",
               --session, demo, --connect, "tcp/server:7447", --no-multicast-scouting]
   synth-3:
     <<: *synthetic-human
-    command: [chronos-synth, --participants, "3", --profile, ring5_uniform_4pm0.6, --seed, "7",
+    command: [chronos-synth, --participants, "3-3", --profile, ring5_uniform_4pm0.6, --seed, "7",
               --session, demo, --connect, "tcp/server:7447", --no-multicast-scouting]
   synth-4:
     <<: *synthetic-human
-    command: [chronos-synth, --participants, "4", --profile, ring5_uniform_4pm0.6, --seed, "7",
+    command: [chronos-synth, --participants, "4-4", --profile, ring5_uniform_4pm0.6, --seed, "7",
               --session, demo, --connect, "tcp/server:7447", --no-multicast-scouting]
   synth-5:
     <<: *synthetic-human
-    command: [chronos-synth, --participants, "5", --profile, ring5_uniform_4pm0.6, --seed, "7",
+    command: [chronos-synth, --participants, "5-5", --profile, ring5_uniform_4pm0.6, --seed, "7",
               --session, demo, --connect, "tcp/server:7447", --no-multicast-scouting]
 
 volumes:

@@ -58,8 +58,11 @@ def test_services_are_one_server_and_the_protocols_roster_of_synthetic_humans():
     from chronos_py.resources import find
 
     n = yaml.safe_load(find("protocols", protocol).read_text())["participants"]
-    pids = sorted(int(_flag_value(v["command"], "--participants")) for v in _synths().values())
-    assert pids == list(range(1, n + 1)) == [1, 2, 3, 4, 5]
+    from chronos_py.server.trial import parse_participants    # the synth's own parser ("3" = 1..3!)
+
+    per_service = [parse_participants(_flag_value(v["command"], "--participants")) for v in _synths().values()]
+    assert all(len(p) == 1 for p in per_service)            # one synthetic human per container/host
+    assert sorted(p[0] for p in per_service) == list(range(1, n + 1)) == [1, 2, 3, 4, 5]
 
 
 @pytest.mark.integration
