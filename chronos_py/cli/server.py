@@ -68,8 +68,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--tick-hz", type=float, default=40.0)
     t.add_argument("--avatar-integration", choices=("policy", "tick"), default="policy",
                    help="policy: substeps at the policy's dt (default); tick: one step per tick")
-    t.add_argument("--rerun", nargs="?", const="spawn", default=None, metavar="ADDR",
-                   help="stream a live Rerun view (spawn a viewer, or connect to ADDR)")
+    t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")
+    t.add_argument("--rerun-connect", default=None, metavar="URL", help="stream to a running Rerun viewer")
+    t.add_argument("--rerun-save", default=None, metavar="PATH", help="write the live view to an .rrd file")
     p.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
     return p
@@ -87,21 +88,14 @@ def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Pop
 
 def _live_sink(args, base):
     """Tee the recorder with a live Rerun view when --rerun is given (issue 8's LiveRerunSink)."""
-    if not args.rerun:
+    if not (args.rerun or args.rerun_connect or args.rerun_save):
         return base, None
-    try:
-        from chronos_py.replay.live import LiveRerunSink
-    except ImportError as e:
-        print(f"chronos-server: --rerun unavailable ({e})", file=sys.stderr)
-        return base, None
-    live = LiveRerunSink(spawn=True) if args.rerun == "spawn" else LiveRerunSink(connect=args.rerun)
-    live.__enter__()
+    from chronos_py.recording.writer import Tee
+    from chronos_py.replay.live import LiveRerunSink
 
-    def tee(topic, msg, t):
-        if base is not None:
-            base(topic, msg, t)
-        live(topic, msg, t)
-    return tee, live
+    live = LiveRerunSink(spawn=bool(args.rerun), connect=args.rerun_connect, save=args.rerun_save)
+    live.__enter__()
+    return Tee(base, live), live
 
 
 def _free_session(coord, roster: list[int], args, stop: threading.Event) -> dict:
@@ -184,11 +178,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"chronos-server: the protocol runner is not available: {e}", file=sys.stderr)
             return 2
         try:
-            plan = prepare_session(args.protocol, args.record or "recordings", args.resume, args.seed)
+            plan = prepare_session(args.protocol, args.record or "recordings", args.resume, args.seed,
+                                   session=args.session)
         except Exception as e:  # noqa: BLE001 - ProtocolError / ResumeError carry the message
             print(f"chronos-server: {e}", file=sys.stderr)
             return 2
-        session = plan.session_id
+        session = plan.wire_session  # the key namespace; plan.session_id names the recording
         roster = list(range(1, int(plan.protocol.participants) + 1))
         if args.synthetic and args.synthetic.isdigit():
             synth_ids = list(range(1, int(args.synthetic) + 1))
@@ -216,7 +211,7 @@ def main(argv: list[str] | None = None) -> int:
     rc = 0
     try:
         if plan is not None:
-            recorder = plan.open_recorder(_policy_metadata(plan))
+            recorder = plan.open_recorder(_policy_metadata_for(args))
         elif args.record:
             from chronos_py.recording.writer import Recorder
             rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -227,9 +222,9 @@ def main(argv: list[str] | None = None) -> int:
                             tick_hz=args.tick_hz, avatar_integration=args.avatar_integration)
         if plan is None and args.avatar == "ca":
             coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
-        elif plan is not None and hasattr(plan, "policies"):
-            for pol in plan.policies():
-                coord.preload_policy(pol)
+        elif plan is not None:
+            for name in plan.policies:
+                coord.preload_policy(plan.policy_path(name))
         with coord:
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
@@ -237,7 +232,8 @@ def main(argv: list[str] | None = None) -> int:
             if plan is not None:
                 from chronos_py.protocol.runner import run_protocol
                 summary = run_protocol(coord, plan, recorder, stop=stop)
-                print(summary.render() if hasattr(summary, "render") else summary, flush=True)
+                print(summary.render(), flush=True)
+                rc = int(summary.exit_code)
             else:
                 out = _free_session(coord, roster, args, stop)
                 st = coord.stats()
@@ -248,7 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         rc = 130
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up
-        log.debug("fatal", exc_info=True)
+        if args.verbose:
+            log.exception("fatal")
         print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
         rc = 1
     finally:
@@ -272,8 +269,9 @@ def main(argv: list[str] | None = None) -> int:
     return rc
 
 
-def _policy_metadata(plan) -> dict:
-    return {}
+def _policy_metadata_for(args) -> dict:
+    return {"server": {"tick_hz": args.tick_hz, "avatar_integration": args.avatar_integration,
+                       "listen": ",".join(args.listen or []), "connect": ",".join(args.connect or [])}}
 
 
 if __name__ == "__main__":

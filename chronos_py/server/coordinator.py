@@ -279,6 +279,9 @@ class Coordinator:
                           avatar_observes=list(routing.avatar_observes), replaced=routing.replaced,
                           policy=policy_name, policy_dt=policy_dt, substeps=substeps,
                           coupling=spec.avatar.coupling if spec.avatar else None,
+                          coupling_normalization=spec.avatar.coupling_normalization if spec.avatar else None,
+                          naive_coefficient=spec.avatar.naive_coefficient if spec.avatar else None,
+                          fixed_omega=spec.avatar.fixed_omega if spec.avatar else None,
                           slot_seed=spec.slot_seed)
         with self._lock:
             self._pending_routing = (routing, host, cfg)

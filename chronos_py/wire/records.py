@@ -31,7 +31,8 @@ class PhaseEstimates(RecordModel):
     amp_pos: list[float] = Field(description="A^{p>0} amplitude estimate")
     amp_neg: list[float] = Field(description="A^{p<0} amplitude estimate")
     fresh: list[bool] = Field(description="a new sample arrived since the previous tick")
-    r_net: float = Field(description="order parameter over the humans at this tick")
+    r_net: float = Field(description="order parameter over the trial's live network humans (the "
+                                     "participant the avatar replaces excluded) at this tick")
     r_tot: float = Field(description="order parameter over humans and avatar at this tick")
 
 
@@ -85,6 +86,9 @@ class TrialConfig(RecordModel):
     policy_dt: float | None = None
     substeps: int = 1
     coupling: float | None = None
+    coupling_normalization: str | None = None
+    naive_coefficient: float | None = None
+    fixed_omega: float | None = None
     slot_seed: int = 0
 
 
