@@ -192,3 +192,48 @@ def estimate_coupling(segments: Sequence[CouplingSegment], window_s: float = 0.5
 
 
 __all__ = ["CouplingSegment", "CouplingEstimate", "estimate_coupling", "estimate_jitter"]
+
+
+def cycle_durations(x: np.ndarray, dt: float) -> np.ndarray:
+    """Durations (s) between successive upward zero crossings of a position signal ``x`` (T,),
+    centred on its mean, crossing times interpolated linearly between samples."""
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    if x.size < 3:
+        return np.zeros(0)
+    x = x - x.mean()
+    k = np.flatnonzero((x[:-1] < 0) & (x[1:] >= 0))
+    if k.size < 2:
+        return np.zeros(0)
+    t = (k + (-x[k]) / (x[k + 1] - x[k])) * dt
+    return np.diff(t)
+
+
+def jitter_from_cycles(signals: Sequence[tuple[np.ndarray, float]], sim_dt: float = 0.01,
+                       min_cycles: int = 10) -> tuple[float, int]:
+    """Per-step frequency jitter sigma (rad/s at steps of ``sim_dt``) from the variability of cycle
+    durations of uncoupled (Solo) movement, independently of any phase estimator.
+
+    ``signals``: (x (T,), dt) per participant (all that participant's Solo samples may be passed as
+    separate signals of the same participant: pass one list per participant, see below). With
+    omega(k) = omega + sigma N(0, 1) per Euler step, a cycle of mean duration Tbar has duration
+    variance sigma^2 sim_dt Tbar / omegabar^2, so sigma^2 = omegabar^2 Var(T) / (sim_dt Tbar),
+    pooled over the signals (weighted by their number of cycles). Returns (sigma, cycles used);
+    NaN if fewer than ``min_cycles`` cycles.
+    """
+    num, cycles = 0.0, 0
+    for x, dt in signals:
+        T = cycle_durations(x, dt)
+        T = T[T > 0]
+        if T.size < 2:
+            continue
+        tbar = float(T.mean())
+        w = 2 * np.pi / tbar
+        num += (T.size - 1) * w * w * float(T.var(ddof=1)) / (sim_dt * tbar)
+        cycles += T.size - 1
+    if cycles < min_cycles:
+        return float("nan"), cycles
+    return float(np.sqrt(num / cycles)), cycles
+
+
+__all__ += ["cycle_durations", "jitter_from_cycles"]

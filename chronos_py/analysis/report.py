@@ -20,7 +20,7 @@ import numpy as np
 
 from chronos_py.core.kuramoto import coupling_matrix
 
-from .coupling import CouplingSegment, estimate_coupling
+from .coupling import CouplingSegment, estimate_coupling, jitter_from_cycles
 from .metrics import (DEFAULT_WINDOW_S, SOURCES, online_means, paper_metric, trial_metrics,
                       trial_phases)
 from .replication import replicate_trial
@@ -53,8 +53,8 @@ def _clean(x):
     return x
 
 
-def coupling_segments(session: SessionData, source: str = "hilbert",
-                      trim_s: float = 1.0) -> list[CouplingSegment]:
+def coupling_segments(session: SessionData, source: str = "hilbert", trim_s: float = 1.0,
+                      normalization: str = "none") -> list[CouplingSegment]:
     """One :class:`CouplingSegment` per trial (humans fitted; the avatar as a neighbour only).
 
     ``trim_s`` drops that much from each end of a trial when the source is the Hilbert phase
@@ -70,7 +70,7 @@ def coupling_segments(session: SessionData, source: str = "hilbert",
         th = th[ok] if not ok.all() else th
         if th.shape[0] < 3:
             continue
-        G = coupling_matrix(tr.adjacency, 1.0, "none")
+        G = coupling_matrix(tr.adjacency, 1.0, normalization, group_size=tr.n_humans)
         fit = np.array([True] * tr.n_humans + [False] * int(tr.has_avatar))
         segs.append(CouplingSegment(th, G, tr.nodes, fit, tr.dt, label=f"trial {tr.index}"))
     return segs
@@ -85,7 +85,8 @@ def _order_conditions(names) -> list[str]:
 def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
                     n_replications: int = 5, seed: int = 0, sim_dt: float = 0.01,
                     coupling_source: str = "auto", coupling_window_s: float = 0.5,
-                    jitter_std: float | None = None, replicate: bool = True) -> dict:
+                    jitter_std: float | None = None, replicate: bool = True,
+                    coupling_normalization: str = "none") -> dict:
     """All the numbers of one session (one group) as a JSON-able dict."""
     notes = list(session.notes)
     rng = np.random.default_rng(seed)
@@ -108,11 +109,15 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
     if coupling_source == "auto":
         durations = [tr.duration_s for tr in session.trials]
         coupling_source = "hilbert" if durations and np.median(durations) >= AUTO_HILBERT_MIN_S else "recorded"
-    coupling: dict = {"source": coupling_source}
+    coupling: dict = {"source": coupling_source, "normalization": coupling_normalization}
     est = None
     try:
-        segs = coupling_segments(session, coupling_source)
-        est = estimate_coupling(segs, window_s=coupling_window_s, sim_dt=sim_dt)
+        segs = coupling_segments(session, coupling_source, normalization=coupling_normalization)
+        # jitter windows: 1 s and 4 s, shrunk to fit short trials (D/8, D/2)
+        d = float(np.median([tr.duration_s for tr in session.trials])) if session.trials else 8.0
+        jw = (min(1.0, d / 8), min(4.0, d / 2))
+        est = estimate_coupling(segs, window_s=min(coupling_window_s, jw[0]), sim_dt=sim_dt,
+                                jitter_windows_s=jw)
         coupling.update(est.to_dict())
     except ValueError as exc:
         coupling["error"] = str(exc)
@@ -120,18 +125,30 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
 
     # replications
     reps: dict[int, dict] = {}
+    solo_signals = [(tr.x_raw[:, k], tr.dt) for tr in session.trials if tr.is_solo
+                    for k in range(tr.n_humans)]
+    jit_cycles, n_cycles = jitter_from_cycles(solo_signals, sim_dt)
+    coupling["jitter_from_cycles"] = jit_cycles
+    coupling["solo_cycles"] = n_cycles
+    if jitter_std is not None:
+        jit, how = float(jitter_std), "given"
+    elif math.isfinite(jit_cycles):
+        jit, how = jit_cycles, "Solo cycle durations"
+    elif est is not None and math.isfinite(est.jitter_std):
+        jit, how = est.jitter_std, "coupling-fit residuals (biased high by phase-estimation noise)"
+        notes.append(f"only {n_cycles} Solo cycles: frequency jitter from the coupling-fit residuals "
+                     f"({jit:.3g} rad/s), an upper bound; give --jitter to override")
+    else:
+        jit, how = 0.0, "none"
+        notes.append("frequency jitter not estimable: replications use constant frequencies")
+    coupling["jitter_used"], coupling["jitter_method"] = jit, how
     if replicate and est is not None and est.identifiable and math.isfinite(est.c):
-        jit = est.jitter_std if jitter_std is None else float(jitter_std)
-        if not math.isfinite(jit):
-            jit = 0.0
-            notes.append("frequency jitter not estimable: replications use constant frequencies")
-        coupling["jitter_used"] = jit
         for tr in session.trials:
             if tr.is_solo:
                 continue
             try:
                 r = replicate_trial(tr, est.c, solo, jit, rng, n_replications, sim_dt,
-                                    window_s=window_s)
+                                    normalization=coupling_normalization, window_s=window_s)
             except ValueError as exc:
                 notes.append(f"trial {tr.index} not replicated: {exc}")
                 continue
@@ -266,8 +283,10 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
             L.append(f"Coupling estimate (from {cp.get('source')} phases, stand-in for "
                      f"calabrese2021spontaneous; see docs/analysis.md): c = {_f(cp.get('c'))} ± "
                      f"{_f(cp.get('c_stderr'))} (R² = {_f(cp.get('r_squared'))}, "
-                     f"{cp.get('n_windows')} windows of {cp.get('window_s')} s); frequency jitter "
-                     f"σ = {_f(cp.get('jitter_std'))} rad/s per {cp.get('sim_dt')} s step.")
+                     f"{cp.get('n_windows')} windows of {cp.get('window_s')} s, normalization "
+                     f"`{cp.get('normalization')}`). Replications: frequency jitter σ = "
+                     f"{_f(cp.get('jitter_used'))} rad/s per {cp.get('sim_dt')} s step "
+                     f"(from {cp.get('jitter_method')}; {cp.get('solo_cycles')} Solo cycles).")
         else:
             L.append(f"Coupling not estimated: {cp.get('error', '–')}")
         sf = g.get("solo_frequencies", {})

@@ -220,7 +220,8 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
             phases.append(d)
         elif t == T_HAND:
             try:
-                hands.setdefault(int(d["participant"]), []).append((int(m.log_time_ns), float(d["x"])))
+                hands.setdefault(int(d["participant"]), []).append(
+                    (int(m.log_time_ns), int(d.get("client_time_ns") or 0), float(d["x"])))
             except (KeyError, TypeError, ValueError):
                 pass
         elif t == T_AVATAR:
@@ -299,17 +300,31 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
             fr = d.get("fresh")
             fresh[k, c] = bool(fr[j]) if fr is not None else True
     # raw: the last hand sample received at or before each tick; re-run Algorithm 1 on it
+    # (the server's rule: the step is the client-clock interval between the samples used,
+    # clipped to [dt/4, 4 dt]; dt when unknown)
     x_raw = np.full((T_all, P), np.nan)
     new_raw = np.zeros((T_all, P), dtype=bool)
+    dts = np.full((T_all, P), dt)
     for p, samples in hands.items():
-        s = np.array(sorted(samples))
-        recv, xs = s[:, 0].astype(np.int64), s[:, 1]
+        samples.sort()
+        recv = np.array([s_[0] for s_ in samples], dtype=np.int64)
+        client = np.array([s_[1] for s_ in samples], dtype=np.int64)
+        xs = np.array([s_[2] for s_ in samples])
         idx = np.searchsorted(recv, times, side="right") - 1
         ok = idx >= 0
-        x_raw[ok, col[p]] = xs[idx[ok]]
+        c = col[p]
+        x_raw[ok, c] = xs[idx[ok]]
         prev = np.concatenate([[-1], idx[:-1]])
-        new_raw[:, col[p]] = ok & (idx != prev)
-    theta_alg1 = _run_alg1(x_raw, new_raw, dt, alg1_params or PhaseEstimatorParams())
+        new = ok & (idx != prev)
+        new_raw[:, c] = new
+        used = np.flatnonzero(new)
+        if len(used) > 1:
+            cl = client[idx[used]]
+            step = np.diff(cl) * 1e-9
+            good = (cl[1:] > cl[:-1]) & (cl[:-1] > 0)
+            dts[used[1:], c] = np.where(good, np.clip(step, 0.25 * dt, 4 * dt), dt)
+    params = alg1_params or PhaseEstimatorParams()
+    theta_alg1 = _run_alg1(x_raw, new_raw, dts if params.centre_time_constant_s is None else dt, params)
 
     # --- assemble trials --------------------------------------------------------------------
     trials: list[TrialData] = []
@@ -394,14 +409,18 @@ def _fill_forward(items: list):
     return [it if it is not None else first for it in out]
 
 
-def _run_alg1(x: np.ndarray, new: np.ndarray, dt: float, params: PhaseEstimatorParams) -> np.ndarray:
-    """Algorithm 1 over (T, P) positions, a participant stepping only on ticks with a new sample."""
+def _run_alg1(x: np.ndarray, new: np.ndarray, dt, params: PhaseEstimatorParams) -> np.ndarray:
+    """Algorithm 1 over (T, P) positions, a participant stepping only on ticks with a new sample.
+
+    ``dt``: a scalar (s) or (T, P) per-step intervals."""
     T, P = x.shape
     out = np.full((T, P), np.nan)
     state = init_state(P, params)
+    per_step = np.ndim(dt) == 2
     for k in range(T):
         active = new[k] & np.isfinite(x[k])
-        state = estimator_step(state, np.nan_to_num(x[k]), dt, params, active=active)
+        state = estimator_step(state, np.nan_to_num(x[k]), dt[k] if per_step else dt, params,
+                               active=active)
         seen = state.n_samples > 0
         out[k, seen] = state.theta[seen]
     return out

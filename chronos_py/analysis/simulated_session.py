@@ -102,7 +102,8 @@ def write_simulated_session(path: str | Path, *, seed: int = 0, n: int = 5,
                 x = np.clip(x + motor_noise * rng.standard_normal(n), -5.0, 5.0)
                 for i, p in enumerate(pids):
                     recv = now - int(rng.integers(1_000_000, 20_000_000))
-                    rec.write("/hand", HandSample(participant=p, seq=tick, client_time_ns=recv - 3_000_000,
+                    # client clock: the tick grid minus a constant offset (steps of exactly dt)
+                    rec.write("/hand", HandSample(participant=p, seq=tick, client_time_ns=now - 25_000_000,
                                                   x=float(x[i]), device="synthetic"), recv)
                 est = estimator_step(est, x, tick_dt, params)
                 x_av = None

@@ -53,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Euler step of the replications, s (default 0.01, the CA's training step)")
     ap.add_argument("--coupling-source", choices=("auto", "recorded", "alg1", "hilbert"),
                     default="auto", help="phases the coupling is estimated from (default auto)")
+    ap.add_argument("--coupling-normalization", choices=("none", "degree", "group_size"),
+                    default="none", help="how each ball a human sees is weighted in the fitted model "
+                    "(none: c per ball, eq. (1); degree: c / balls seen; default none)")
     ap.add_argument("--jitter", type=float, default=None, metavar="SIGMA",
                     help="per-step frequency jitter of the replications, rad/s (default: estimated)")
     ap.add_argument("--no-figures", action="store_true", help="do not draw figures")
@@ -88,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         groups.append(analyse_session(
             session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,
             sim_dt=args.sim_dt, coupling_source=args.coupling_source, jitter_std=args.jitter,
-            replicate=args.replications > 0))
+            replicate=args.replications > 0, coupling_normalization=args.coupling_normalization))
     result = {"groups": groups}
     if args.out:
         out = Path(args.out)
