@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="save one PNG (+ JSON of what was drawn) of each screen the first time it is shown")
     p.add_argument("--max-seconds", type=float, default=None, help="quit after this many seconds")
     p.add_argument("--stay", action="store_true", help="keep the window open when the session is over")
+    p.add_argument("--secrets", default=None, metavar="FILE",
+                   help="this participant's account (user + password) when the server requires one; "
+                        "or $CHRONOS_SECRETS; passwords never on the command line")
     p.add_argument("--instance", type=int, default=None,
                    help="this client's instance id (default: random; tells two clients with one number apart)")
     add_zenoh_args(p, default_mode="client", default_connect=(DEFAULT_ENDPOINT,))
@@ -90,9 +93,19 @@ def main(argv: list[str] | None = None) -> int:
             return fail(str(err))
         return fail(f"--leap-range {args.leap_range!r}: expected LO,HI in mm, e.g. -150,150")
     try:
+        from chronos_py.security import (apply_client_auth, load_credentials, refuse_secrets_in_cfg,
+                                         resolve_secrets_path)
+
+        refuse_secrets_in_cfg(args.cfg)
+        secrets_path = resolve_secrets_path(args.secrets)
+        account = load_credentials(secrets_path, [args.participant]) if secrets_path else None
         config_from_args(args)  # validate the zenoh flags once, before opening a window
-    except ValueError as err:
+    except ValueError as err:  # SecretsError is a ValueError
         return fail(str(err))
+
+    def zenoh_config():
+        return apply_client_auth(config_from_args(args)[0], account)
+
     try:
         device = make_device(args.input, track_px=Layout(*size).track_px, keyboard_speed=args.keyboard_speed,
                              leap_range_mm=(lo, hi), leap_hand=args.leap_hand)
@@ -102,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     endpoints = ", ".join(args.connect or [DEFAULT_ENDPOINT])
 
     def link_factory(model):
-        return ParticipantLink(model, args.participant, args.session, lambda: config_from_args(args)[0],
+        return ParticipantLink(model, args.participant, args.session, zenoh_config,
                                instance=instance, device=device.kind,
                                log=lambda m: print(m, flush=True))
 

@@ -29,22 +29,34 @@ def test_publishes_40hz_with_consecutive_seq_and_no_drift():
     assert all(g[2] == pytest.approx(g[1] * 1e-12) for g in got)  # x sampled at the instant sent
 
 
-def test_a_stall_is_skipped_and_counted_not_burst():
-    got = []
-    stall = threading.Event()
-
+def _stalling_send(got, at_seq, stall_s):
     def send(s, t, x):
         got.append(t)
-        if s == 3 and not stall.is_set():
-            stall.set()
-            time.sleep(0.2)  # 8 periods lost
+        if s == at_seq:
+            time.sleep(stall_s)
+    return send
 
-    with FixedRatePublisher(lambda t: 0.0, send, rate_hz=40.0) as pub:
-        time.sleep(0.6)
-    assert pub.missed >= 6
-    gaps = np.diff(np.array(got)) * 1e-9
-    # After the stall no burst: no two samples closer than half a period.
-    assert gaps.min() > 0.0125
+
+def test_a_short_stall_is_caught_up_so_the_rate_stays_exact():
+    got = []
+    with FixedRatePublisher(lambda t: 0.0, _stalling_send(got, 3, 0.06), rate_hz=40.0) as pub:
+        time.sleep(1.0)
+        t_stop = time.monotonic_ns()
+    assert pub.missed == 0
+    # Every 25 ms deadline from the first sample to the stop got its sample (catch-up, no loss).
+    expected = (t_stop - got[0]) // 25_000_000 + 1
+    assert abs(len(got) - expected) <= 1
+
+
+def test_a_long_stall_is_skipped_and_counted_not_burst():
+    got = []
+    with FixedRatePublisher(lambda t: 0.0, _stalling_send(got, 3, 0.2), rate_hz=40.0, max_catchup=4) as pub:
+        time.sleep(0.7)
+    assert pub.missed >= 4  # 8 periods lost, beyond the 4 caught up
+    t = np.array(got)
+    after = t[4:]  # the samples after the stall
+    # No burst: within the first 50 ms after the stall at most 2 samples + the one due.
+    assert np.sum(after < after[0] + 50_000_000) <= 3
     assert pub.sent == len(got)
 
 

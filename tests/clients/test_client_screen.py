@@ -107,12 +107,22 @@ def test_model_rejections_and_late_join():
     m3 = ClientModel(3)
     m3.reject_locally("taken", "held elsewhere")
     assert m3.snapshot(0).screen == "rejected"
+    # the holder's "accepted", broadcast on the same key, does not undo our refusal
+    m3.on_admission(Admission(participant=3, status="accepted", server_time_ns=OFF), S, instance=5)
+    assert m3.snapshot(S).screen == "rejected"
+    m5 = ClientModel(3)
+    m5.on_admission(Admission(participant=3, status="taken", instance=5, server_time_ns=OFF), 0, instance=6)
+    assert m5.snapshot(0).admission is None  # about another instance
+    m5.on_admission(Admission(participant=3, status="taken", instance=6, server_time_ns=OFF), 0, instance=6)
+    assert m5.snapshot(0).screen == "rejected"
     m4 = ClientModel(2)
     m4.set_link(True)
     m4.on_admission(Admission(participant=2, status="late_join", server_time_ns=OFF), 0)
     m4.on_view(view(5, "trial", [(1, 0.0)]), 0)
     s = m4.snapshot(0)
     assert s.screen == "trial" and s.admission == "late_join"
+    m4.on_view(view(900, "countdown", [(1, 0.0)], trial=1), S)
+    assert m4.snapshot(S).admission == "accepted"  # the next trial: playing now, no late-join banner
 
 
 # --------------------------------------------------------------------------- the renderer

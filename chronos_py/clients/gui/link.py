@@ -110,7 +110,7 @@ class ParticipantLink:
                 msg = str(err).split(" at ")[0].strip().rstrip("!")
                 self.model.set_link(False, self.connect_attempts, msg)
                 if self.connect_attempts in (1, 5) or self.connect_attempts % 30 == 0:
-                    self._log(f"chronos-client: no server yet ({msg}); retrying every {self.retry_s:g} s")
+                    self._log(f"chronos-client: cannot connect yet ({msg}); retrying every {self.retry_s:g} s")
                 self._stop.wait(self.retry_s)
                 continue
             try:
@@ -211,9 +211,10 @@ class ParticipantLink:
 
     # ------------------------------------------------------------------ outgoing
     def send_hand(self, seq: int, t_ns: int, x: float) -> None:
-        """Publish one hand sample (publisher thread); dropped (counted) while not connected."""
+        """Publish one hand sample (publisher thread); dropped (counted) while not connected or
+        after the participant number was refused (the samples would be rejected anyway)."""
         pub = self._hand_pub
-        if pub is None:
+        if pub is None or self.model.rejected:
             self.hand_dropped += 1
             return
         msg = HandSample(participant=self.pid, seq=seq, client_time_ns=t_ns, x=float(x),

@@ -2,9 +2,11 @@
 
 :class:`FixedRatePublisher` runs one thread that, at absolute deadlines ``t0 + k·period`` on the
 monotonic clock (no drift: a late wake-up does not push the following deadlines back), reads the
-input device and hands ``(seq, t_ns, x)`` to a send callable. A deadline missed by more than one
-period is skipped (counted in ``missed``) rather than sent in a burst, so the rate never exceeds
-the nominal one; ``seq`` still increases by exactly 1 per sample sent.
+input device and hands ``(seq, t_ns, x)`` to a send callable, ``t_ns`` being the real sampling
+instant. A thread woken late (a loaded CPU) catches up on the deadlines it missed, sending them
+back to back, so the long-run rate stays exactly the nominal one; after a stall longer than
+``max_catchup`` periods the missed deadlines are skipped instead (counted in ``missed``), so a
+stall never turns into a long burst. ``seq`` increases by exactly 1 per sample sent.
 """
 
 from __future__ import annotations
@@ -29,10 +31,11 @@ class FixedRatePublisher:
 
     def __init__(self, sample: Callable[[int], float], send: Callable[[int, int, float], None],
                  rate_hz: float = PUBLISH_RATE_HZ, clock_ns: Callable[[], int] = time.monotonic_ns,
-                 first_seq: int = 0):
+                 first_seq: int = 0, max_catchup: int = 4):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self.period_ns = int(round(1e9 / rate_hz))
+        self.max_catchup = int(max_catchup)
         self._sample, self._send, self._clock = sample, send, clock_ns
         self.seq = first_seq
         self.sent = 0
@@ -73,11 +76,12 @@ class FixedRatePublisher:
                     break
                 now = self._clock()
             late = now - deadline
-            if late > period:
+            if late > self.max_catchup * period:
                 skipped = late // period
                 self.missed += int(skipped)
                 deadline += int(skipped) * period
-            self.max_lateness_ns = max(self.max_lateness_ns, min(late, period))
+                late -= int(skipped) * period
+            self.max_lateness_ns = max(self.max_lateness_ns, late)
             try:
                 x = self._sample(now)
                 self._send(self.seq, now, x)

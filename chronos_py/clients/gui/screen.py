@@ -37,6 +37,7 @@ COLORS = {
     "connected": (60, 180, 75),
     "connecting": (230, 170, 0),
     "lost": (220, 50, 40),
+    "ended": (150, 150, 150),
     "button": (225, 225, 220),
     "button_border": (90, 90, 90),
     "selected": (20, 20, 20),
@@ -187,11 +188,15 @@ class Renderer:
         self._text(f"Participant {snap.participant}   ·   {title}", size, COLORS["bar_text"],
                    midleft=(12, lay.bar_h // 2))
         label = {"connected": "connected", "connecting": "connecting…",
-                 "lost": "server lost — reconnecting…"}[snap.link]
+                 "lost": "server lost — reconnecting…", "ended": "session closed"}[snap.link]
         r = self._text(label, size, COLORS["bar_text"], midright=(lay.width - 12, lay.bar_h // 2))
         pygame.draw.circle(self.surface, COLORS[snap.link], (r.left - 14, lay.bar_h // 2), max(5, lay.bar_h // 5))
 
     def _footer(self, text: str, color=None) -> None:
+        """Set the footer line (drawn once at the end of ``draw``; the last call wins)."""
+        self._footer_line = (text, color)
+
+    def _draw_footer(self, text: str, color=None) -> None:
         lay = self.layout
         self._text(text, max(18, lay.footer_h // 2), color or COLORS["muted"],
                    center=(lay.width // 2, lay.height - lay.footer_h // 2))
@@ -220,6 +225,7 @@ class Renderer:
         lay = self.layout
         self.surface.fill(COLORS["background"])
         targets: list[tuple[int, pygame.Rect]] = []
+        self._footer_line = None
         n_orange = max(snap.n_rows, max((s for s, _ in snap.balls), default=0))
         sc = snap.screen
         if sc == "connecting":
@@ -279,8 +285,28 @@ class Renderer:
             self._big("Thank you for taking part!", 0.52, 0.06, COLORS["muted"])
         if not snap.tracking and sc in ("waiting", "countdown", "trial"):
             self._footer("No hand detected: hold your hand above the sensor.", COLORS["lost"])
+        if self._footer_line is not None:
+            self._draw_footer(*self._footer_line)
+        if snap.link == "lost" and sc not in ("connecting", "rejected", "end"):
+            self._lost_panel()
         self._bar(snap)
         return targets
+
+    def _lost_panel(self) -> None:
+        """A notice over the (frozen) screen while the server is away."""
+        lay = self.layout
+        size = max(20, lay.height // 22)
+        lines = ["Connection to the server lost.", "Reconnecting by itself — please wait."]
+        imgs = [self.font(size).render(t, True, (255, 255, 255)) for t in lines]
+        w = max(i.get_width() for i in imgs) + 48
+        h = sum(i.get_height() for i in imgs) + 32
+        panel = pygame.Rect(0, 0, w, h)
+        panel.center = (lay.width // 2, (lay.bar_h + lay.height - lay.footer_h) // 2)
+        pygame.draw.rect(self.surface, COLORS["lost"], panel, border_radius=10)
+        y = panel.top + 16
+        for img in imgs:
+            self.surface.blit(img, img.get_rect(midtop=(panel.centerx, y)))
+            y += img.get_height()
 
     def _questionnaire(self, snap: Snapshot) -> list[tuple[int, pygame.Rect]]:
         lay = self.layout

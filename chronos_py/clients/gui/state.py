@@ -10,7 +10,8 @@ the one-way delay, < 1 ms on a lab LAN, is neglected).
 Screens (``Snapshot.screen``): ``connecting`` (no server yet), ``rejected`` (a wrong or taken
 participant number: the client cannot take part), ``waiting``, ``countdown``, ``trial``, ``rest``,
 ``questionnaire``, ``end``. ``Snapshot.link`` is the connection status shown in every screen:
-``connecting``, ``connected``, ``lost`` (the server went away; the client reconnects by itself).
+``connecting``, ``connected``, ``lost`` (the server went away; the client reconnects by itself),
+``ended`` (the server went away after the session's end).
 """
 
 from __future__ import annotations
@@ -82,6 +83,7 @@ class _Seen:
     answer: AnswerStatus | None = None
     admission: Admission | None = None
     was_accepted: bool = False
+    late_join_trial: int | None = None
     session_open: bool = False
     attempts: int = 0
     link_error: str | None = None
@@ -106,6 +108,11 @@ class ClientModel:
         if server_time_ns is not None:
             s.offset_ns = server_time_ns - now_ns
 
+    def _note_trial(self, trial_index: int | None) -> None:
+        s = self._s
+        if s.admission is not None and s.admission.status == "late_join" and s.late_join_trial is None:
+            s.late_join_trial = trial_index  # the trial that was running when we joined
+
     def on_view(self, view: View, now_ns: int) -> None:
         with self._lock:
             s = self._s
@@ -113,6 +120,7 @@ class ClientModel:
             if s.view is not None and view.trial_index != s.view.trial_index:
                 s.max_slot = 0
             s.view, s.view_ns = view, now_ns
+            self._note_trial(view.trial_index)
             if view.state in ("countdown", "trial"):
                 s.prompt = s.answer = None  # questions come after a trial; a new one has begun
             if view.balls:
@@ -122,6 +130,7 @@ class ClientModel:
         with self._lock:
             self._contact(now_ns, ctrl.server_time_ns)
             self._s.control, self._s.control_ns = ctrl, now_ns
+            self._note_trial(ctrl.trial_index)
 
     def on_prompt(self, prompt: QuestionnairePrompt, now_ns: int) -> None:
         with self._lock:
@@ -146,6 +155,9 @@ class ClientModel:
             s = self._s
             self._contact(now_ns, adm.server_time_ns)
             about = getattr(adm, "instance", None)
+            if s.admission is not None and s.admission.status == "taken" and \
+                    (about is None or instance is None or about != instance):
+                return  # refused as a duplicate: the holder's status (broadcast on our key) is not ours
             if adm.status == "taken":
                 if about is not None and instance is not None and about != instance:
                     return  # the other client holding our number is told, not us
@@ -153,6 +165,11 @@ class ClientModel:
                     return  # we hold the number; the newcomer is the one rejected
             if adm.status in ("accepted", "late_join"):
                 s.was_accepted = True
+            if adm.status == "late_join" and (s.admission is None or s.admission.status != "late_join"):
+                cur = s.view.trial_index if s.view is not None else None
+                if s.control is not None and s.control_ns > s.view_ns:
+                    cur = s.control.trial_index
+                s.late_join_trial = cur
             s.admission = adm
 
     def reject_locally(self, status: str, message: str) -> None:
@@ -189,6 +206,12 @@ class ClientModel:
             a = self._s.answer
             return a if a is not None and not a.acked else None
 
+    @property
+    def rejected(self) -> bool:
+        """True once the server (or the client itself) refused this participant number."""
+        adm = self._s.admission
+        return adm is not None and adm.status in ("unknown_participant", "taken")
+
     def server_offset_ns(self) -> int | None:
         with self._lock:
             return self._s.offset_ns
@@ -208,6 +231,10 @@ class ClientModel:
         with self._lock:
             s = self._s
             link = self._link(now_ns)
+            last_state = (s.view.state if s.view is not None and (s.control is None or s.view_ns >= s.control_ns)
+                          else (s.control.state if s.control is not None else None))
+            if link == "lost" and last_state == "end":
+                link = "ended"  # the server closed after the session's end: nothing to reconnect to
             common = dict(link=link, participant=self.participant, endpoint=self.endpoint,
                           connect_attempts=s.attempts, link_error=s.link_error, tracking=tracking)
             adm = s.admission
@@ -236,6 +263,9 @@ class ClientModel:
             if prompt is not None and s.offset_ns is not None and \
                     now_ns + s.offset_ns > prompt.deadline_ns and not (answer and answer.acked):
                 prompt = None  # the question timed out
+            if adm is not None and adm.status == "late_join" and s.late_join_trial is not None \
+                    and trial_index is not None and trial_index != s.late_join_trial:
+                common["admission"] = "accepted"  # the trial joined late is over: playing now
             screen = state
             if prompt is not None and state not in ("countdown", "trial", "end"):
                 screen = "questionnaire"
