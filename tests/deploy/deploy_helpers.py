@@ -61,3 +61,85 @@ class Collector:
                     return False
                 self._cv.wait(left)
             return True
+
+
+# ----------------------------------------------------------------------------- CLI processes
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+
+
+def cli_env() -> dict:
+    return dict(os.environ, PYTHONUNBUFFERED="1")
+
+
+def start_server(args: list[str], prefix: list[str] = (), **kw) -> tuple[subprocess.Popen, str]:
+    """Start ``chronos-server args`` (optionally under ``prefix``, e.g. ``ip netns exec NS``) and
+    return (process, the endpoint it printed on its first line ``LISTENING <endpoint>``)."""
+    kw.setdefault("stdout", subprocess.PIPE)
+    kw.setdefault("stderr", subprocess.PIPE)
+    p = subprocess.Popen([*prefix, str(BIN / "chronos-server"), *args], text=True, env=cli_env(),
+                         start_new_session=True, **kw)
+    line = p.stdout.readline()
+    if not line.startswith("LISTENING"):
+        p.kill()
+        raise AssertionError(f"server did not start: {line!r} {p.stderr.read()}")
+    return p, line.split()[1]
+
+
+def start_synth(pid: int, endpoint: str, extra: list[str] = (), prefix: list[str] = (), **kw) -> subprocess.Popen:
+    """One synthetic human (``--participants pid-pid``) in its own process."""
+    kw.setdefault("stdout", subprocess.DEVNULL)
+    kw.setdefault("stderr", subprocess.PIPE)
+    return subprocess.Popen([*prefix, str(BIN / "chronos-synth"), "--participants", f"{pid}-{pid}",
+                             "--seed", "5", "--connect", endpoint, "--no-multicast-scouting", *extra],
+                            text=True, env=cli_env(), start_new_session=True, **kw)
+
+
+def stop_all(procs) -> None:
+    import signal
+
+    for p in procs:
+        if p is not None and p.poll() is None:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    for p in procs:
+        if p is not None:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                pass
+
+
+def read_recording(path: Path) -> dict:
+    """``{topic: [RecordedMessage]}`` with plain-dict messages."""
+    from chronos_py.recording.reader import RecordingReader
+
+    return RecordingReader(path, typed=False).by_topic()
+
+
+def wait_for_state(rec_dir: Path, state: str, server: subprocess.Popen, timeout: float = 60.0) -> int:
+    """Wait until a recording in ``rec_dir`` shows ``state`` on /control; its server time (ns)."""
+    import time
+
+    from chronos_py.recording.reader import RecordingReader
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if server.poll() is not None:
+            raise AssertionError(f"server exited ({server.returncode}) before state {state!r}: "
+                                 f"{server.stderr.read() if server.stderr else ''}")
+        for f in rec_dir.glob("*.mcap"):
+            try:
+                for m in RecordingReader(f, typed=False).messages(["/control"]):
+                    if m.message["state"] == state:
+                        return m.message["server_time_ns"]
+            except Exception:  # noqa: BLE001 - a file being written: try again
+                pass
+        time.sleep(0.2)
+    raise AssertionError(f"state {state!r} not reached")
