@@ -616,7 +616,7 @@ def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Ev
     if tap is not None:
         tap("/phases", phase_log.add)
     tty = bool(console is not None and getattr(console, "isatty", lambda: False)())
-    every = progress_every_s if progress_every_s is not None else (1.0 if tty else 5.0)
+    every = progress_every_s if progress_every_s is not None else (1.0 if tty else 2.0)
 
     def say(line: str, end: str = "\n") -> None:
         if console is not None:
@@ -635,7 +635,7 @@ def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Ev
             recorder.write(TOPIC_SOLO, SoloFrequency(
                 session_id=plan.session_id, participant=p, omega=float(np.mean(list(per.values()))),
                 per_trial=list(per.values()), trials=list(per.keys()), time_ns=now), now)
-    last_progress = 0.0
+    last_progress: tuple = ()
     try:
         while not machine.done:
             if stop is not None and stop.is_set():
@@ -649,12 +649,13 @@ def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Ev
             for line in machine.events:
                 say(line)
             machine.events.clear()
-            mono = time.monotonic()
-            if mono - last_progress >= every:
-                line = machine.progress(obs.now_ns, obs.live)
-                if line:
-                    say(line)
-                    last_progress = mono
+            if machine.state == "trial" and machine.started_ns is not None:
+                k = int((obs.now_ns - machine.started_ns) / 1e9 // every)
+                if k >= 1 and (machine.current.index, k) != last_progress:
+                    line = machine.progress(obs.now_ns, obs.live)
+                    if line:
+                        say(line)
+                    last_progress = (machine.current.index, k)
             if machine.done:
                 break
             if stop is not None:

@@ -22,7 +22,6 @@ import secrets
 import socket
 import subprocess
 import sys
-import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -148,7 +147,11 @@ class SessionPlan:
     recording_path: Path
     part: int = 0
     resume: ResumeState | None = None
+    #: per protocol policy name: file, path, sha256, metadata (the recording's "policies" record)
     policies: dict[str, dict] = field(default_factory=dict)
+    #: the Zenoh key namespace (``chronos/<wire_session>/...``) clients join; not the recording's
+    #: session id (clients cannot guess a generated id). ``--session``, default "default".
+    wire_session: str = "default"
 
     @property
     def completed(self) -> set[int]:
@@ -178,7 +181,8 @@ class SessionPlan:
                         "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                         "previous_file": self.resume.source.name if self.resume else "",
                         "completed_before": sorted(self.completed),
-                        "first_trial": "" if self.first_trial is None else str(self.first_trial)},
+                        "first_trial": "" if self.first_trial is None else str(self.first_trial),
+                        "wire_session": self.wire_session},
             "protocol": {"name": spec.name,
                          "file": self.protocol_file.name if self.protocol_file else "",
                          "sha256": hashlib.sha256(self.protocol_text.encode()).hexdigest(),
@@ -266,13 +270,19 @@ def read_resume_state(path: Path) -> tuple[RecordingReader, ResumeState]:
 
 
 def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recordings",
-                    resume: str | Path | None = None, seed: int | None = None) -> SessionPlan:
+                    resume: str | Path | None = None, seed: int | None = None,
+                    session: str | None = None) -> SessionPlan:
     """Load/resolve everything a session needs before any network is opened.
 
     protocol: a path or a bundled bare name (ignored when resuming: the recorded protocol is
     used, a warning is printed if it names another one). seed: schedule seed override (new
-    sessions only). Raises ProtocolError / ResumeError with a clear message.
+    sessions only). session: the wire session (Zenoh namespace) clients join; default
+    "default", or the recorded one when resuming. Raises ProtocolError / ResumeError /
+    PreflightError (recording folder not writable) with a clear message.
     """
+    from chronos_py.wire import keys
+    if session is not None:
+        keys.check_session(session)
     record_dir = Path(record_dir)
     if resume is not None:
         src = Path(resume)
@@ -319,6 +329,7 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recor
                     raise ResumeError(f"cannot resume: policy {name!r} ({info.get('file')}) is not "
                                       "where the recording says, or has changed") from None
             plan.policies = recorded
+        plan.wire_session = session or reader.metadata["session"].get("wire_session") or keys.DEFAULT_SESSION
     else:
         if protocol is None:
             raise ProtocolError("<none>", [(None, "", "no protocol given (--protocol NAME|PATH)")])
@@ -332,17 +343,7 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recor
         sid = new_session_id()
         plan = SessionPlan(spec, text, proto_file, schedule, sid, record_dir, record_dir / f"{sid}.mcap")
         plan.policies = policy_metadata(spec, plan.protocol_file)
-    check_record_dir(record_dir)
+        plan.wire_session = session or keys.DEFAULT_SESSION
+    from chronos_py.security.preflight import check_recording_dir
+    check_recording_dir(record_dir)  # a clear error now, not mid-session
     return plan
-
-
-def check_record_dir(record_dir: Path) -> None:
-    """A clear error now (not mid-session) if the folder cannot be created or written."""
-    try:
-        record_dir.mkdir(parents=True, exist_ok=True)
-        probe = record_dir / f".write-test-{os.getpid()}-{time.monotonic_ns()}"
-        with open(probe, "wb") as f:
-            f.write(b"x" * 4096)
-        probe.unlink()
-    except OSError as exc:
-        raise OSError(f"recording folder {record_dir} is not writable: {exc}") from None

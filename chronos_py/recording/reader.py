@@ -13,7 +13,8 @@ complete chunk; ``truncated`` then says so and ``truncation_reason`` why.
 
 Typing: each channel's schema name is the dotted class path of the model that wrote it
 (``chronos_py.…``). With ``typed=True`` (default) messages are validated into that model when it
-is importable (or passed in ``models``); when it is not (another version, a lab's own model) or a message fails validation,
+is importable (or passed in ``models``); NaN/inf, which JSON writes as null, read back as NaN
+for float fields; when it is not (another version, a lab's own model) or a message fails validation,
 the plain dict is returned and the failure counted in ``decode_errors`` — nothing is dropped.
 """
 
@@ -205,6 +206,9 @@ class RecordingReader:
             try:
                 return model.model_validate_json(data)
             except ValidationError as exc:
+                fixed = _nan_for_null(model, data, exc)
+                if fixed is not None:
+                    return fixed
                 if not self.decode_errors[topic]:
                     log.warning("recording: a message on %s does not validate as %s (kept as dict): %s",
                                 topic, schema, exc.errors()[0])
@@ -222,6 +226,25 @@ class RecordingReader:
         for m in self.messages(topics, typed):
             out.setdefault(m.topic, []).append(m)
         return out
+
+
+def _nan_for_null(model: type[BaseModel], data: bytes, exc: ValidationError) -> BaseModel | None:
+    """JSON has no NaN/inf: pydantic writes them as null. Put NaN back where a float was expected
+    and got null, and validate again (None if that does not make it valid)."""
+    errs = exc.errors()
+    if not all(e["type"] == "float_type" and e.get("input", 0) is None for e in errs):
+        return None
+    try:
+        obj = json.loads(data)
+        for e in errs:
+            *parents, last = e["loc"]
+            node = obj
+            for k in parents:
+                node = node[k]
+            node[last] = float("nan")
+        return model.model_validate(obj)
+    except (ValueError, KeyError, IndexError, TypeError, ValidationError):
+        return None
 
 
 def iter_messages(source: str | Path | IO[bytes], topics: Iterable[str] | None = None,

@@ -157,3 +157,20 @@ def test_existing_file_is_not_overwritten(tmp_path):
     with pytest.raises(FileExistsError):
         Recorder(p)
     assert p.read_bytes() == b"keep"
+
+
+def test_nan_written_as_null_reads_back_as_nan():
+    class Est(BaseModel):
+        model_config = ConfigDict(allow_inf_nan=True)
+        r: float
+        theta: list[float]
+
+    buf = io.BytesIO()
+    with Recorder(buf, flush_interval_s=0) as rec:
+        rec.write("/e", Est(r=float("nan"), theta=[1.0, float("inf")]))
+    raw = next(iter(RecordingReader(io.BytesIO(buf.getvalue()), typed=False).messages()))
+    assert raw.message == {"r": None, "theta": [1.0, None]}  # standard JSON for Foxglove
+    r = RecordingReader(io.BytesIO(buf.getvalue()), models=[Est])
+    (m,) = list(r.messages())
+    assert isinstance(m.message, Est) and math.isnan(m.message.r) and math.isnan(m.message.theta[1])
+    assert not r.decode_errors
