@@ -66,6 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--synthetic-seed", type=int, default=0)
     t = p.add_argument_group("coordinator")
     t.add_argument("--tick-hz", type=float, default=40.0)
+    t.add_argument("--realtime", action="store_true",
+                   help="run the tick thread with SCHED_FIFO (Linux, root/CAP_SYS_NICE): less jitter")
     t.add_argument("--avatar-integration", choices=("policy", "tick"), default="policy",
                    help="policy: substeps at the policy's dt (default); tick: one step per tick")
     t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")
@@ -219,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"recording to {rec_path}", flush=True)
         sink, live = _live_sink(args, recorder)
         coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
-                            tick_hz=args.tick_hz, avatar_integration=args.avatar_integration)
+                            tick_hz=args.tick_hz, avatar_integration=args.avatar_integration,
+                            realtime=args.realtime)
         if plan is None and args.avatar == "ca":
             coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
         elif plan is not None:
@@ -239,7 +242,9 @@ def main(argv: list[str] | None = None) -> int:
                 st = coord.stats()
                 print(f"<r_net>={out['r_net']:.4f} <r_tot>={out['r_tot']:.4f} ticks={st['ticks']} "
                       f"missed_deadlines={st['missed_deadlines']} late_p99_ms={st['late_p99_ns'] / 1e6:.3f} "
-                      f"proc_p99_ms={st['proc_p99_ns'] / 1e6:.3f} accepted={st['accepted']} "
+                      f"proc_p50_ms={st['proc_p50_ns'] / 1e6:.3f} proc_p99_ms={st['proc_p99_ns'] / 1e6:.3f} "
+                      f"wait_p50_ms={st['wait_p50_ns'] / 1e6:.3f} wait_p99_ms={st['wait_p99_ns'] / 1e6:.3f} "
+                      f"accepted={st['accepted']} "
                       f"rejected={sum(st['rejected'].values())} answers={len(out['answers'])}", flush=True)
     except KeyboardInterrupt:
         rc = 130

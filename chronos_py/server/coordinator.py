@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 import queue
 import threading
 import time
@@ -110,7 +111,8 @@ class Coordinator:
                  avatar_integration: str = "policy",
                  estimator: PhaseEstimatorParams = PhaseEstimatorParams(),
                  stale_after_s: float = 0.5, ping_interval_s: float = 0.5,
-                 rate_limit_hz: float | None = None, record_views: bool = True):
+                 rate_limit_hz: float | None = None, record_views: bool = True,
+                 realtime: bool = False):
         self.session_id = keys.check_session(session)
         self._zcfg = zenoh_config
         self._z = zenoh_session
@@ -122,6 +124,7 @@ class Coordinator:
         self.stale_ns = int(stale_after_s * 1e9)
         self.ping_ns = int(ping_interval_s * 1e9)
         self.record_views = record_views
+        self.realtime = realtime
         self.clock = ServerClock()
         self.gate = InputGate(roster=set(roster) if roster else None,
                               rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
@@ -451,6 +454,12 @@ class Coordinator:
 
     # ------------------------------------------------------------------ tick thread
     def _run(self) -> None:
+        if self.realtime:  # SCHED_FIFO for the tick thread only (Linux; needs CAP_SYS_NICE)
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+                log.info("tick thread runs SCHED_FIFO priority 10")
+            except (AttributeError, PermissionError, OSError) as e:
+                log.warning("cannot use real-time scheduling for the tick (%s); running normally", e)
         self.pacer = TickPacer(self.tick_hz)
         try:
             while not self._stop.is_set():
@@ -500,6 +509,17 @@ class Coordinator:
         self._trial_members = set(routing.spec.participants)
         for p in routing.spec.participants:
             self._row(p)
+        members = list(routing.spec.participants)
+        obs, att = set(routing.avatar_observes), set(routing.avatar_attach)
+        self._m_rows = np.array([self._rows[p] for p in members], dtype=np.int64)
+        self._m_obs = np.array([p in obs for p in members], dtype=bool)
+        self._m_amp = np.array([p in (obs or att) for p in members], dtype=bool)
+        self._m_net = np.array([p != routing.replaced for p in members], dtype=bool)
+        # per viewer: identity rows in slot order (-1 = the avatar) and a %-template of the balls
+        self._v_idx, self._v_tpl = {}, {}
+        for v, idents in routing.slots.items():
+            self._v_idx[v] = [-1 if i == AVATAR else self._rows[i] for i in idents]
+            self._v_tpl[v] = ",".join(f'{{{{"slot":{k + 1},"x":%s}}}}' for k in range(len(idents))).replace("{{", "{").replace("}}", "}")
         now = self.now_ns()
         slots = {str(v): {str(i + 1): ident for i, ident in enumerate(routing.identity_strings(v))}
                  for v in routing.slots}
@@ -529,15 +549,26 @@ class Coordinator:
         n = len(self._pids)
         active = np.zeros(n, bool)
         dts = np.full(n, self.dt)
-        for pid, (s, recv) in fresh.items():
-            r = self._rows[pid]
-            active[r] = True
-            self._x[r] = s.x
-            if self._last_client_ns[r] and s.client_time_ns > self._last_client_ns[r]:
-                dts[r] = min(4 * self.dt, max(0.25 * self.dt, (s.client_time_ns - self._last_client_ns[r]) * 1e-9))
-            self._last_client_ns[r] = s.client_time_ns
-            self._last_recv_ns[r] = recv
-            self.wait_ns.append(now - recv)
+        if fresh:
+            rows_l, x_l, c_l, r_l = [], [], [], []
+            rows_of = self._rows
+            for pid, (smp, recv) in fresh.items():
+                rows_l.append(rows_of[pid])
+                x_l.append(smp.x)
+                c_l.append(smp.client_time_ns)
+                r_l.append(recv)
+            rows = np.array(rows_l, dtype=np.int64)
+            cl = np.array(c_l, dtype=np.int64)
+            rv = np.array(r_l, dtype=np.int64)
+            active[rows] = True
+            self._x[rows] = x_l
+            prev = self._last_client_ns[rows]
+            ok = (prev > 0) & (cl > prev)
+            gap = np.clip((cl - prev) * 1e-9, 0.25 * self.dt, 4 * self.dt)
+            dts[rows] = np.where(ok, gap, self.dt)
+            self._last_client_ns[rows] = cl
+            self._last_recv_ns[rows] = rv
+            self.wait_ns.extend((now - rv).tolist())
         if n:
             dt_arg = dts if self.est_params.centre_time_constant_s is None else self.dt
             self._est = estimator_step(self._est, self._x, dt_arg, self.est_params, active=active)
@@ -547,22 +578,23 @@ class Coordinator:
         routing = self._routing
         in_trial = state in BALL_STATES
         av_step = None
-        members = [p for p in (routing.spec.participants if routing else ()) if p in self._rows]
-        if routing is not None and self._avatar is not None and in_trial and members:
-            rows = np.array([self._rows[p] for p in members])
-            obs = np.array([p in routing.avatar_observes for p in members]) & live[rows]
-            amp_mask = np.array([p in (routing.avatar_observes or routing.avatar_attach) for p in members]) & live[rows]
-            av_step = self._avatar.step(est.theta[rows], obs, est.amp_p_pos[rows], est.amp_p_neg[rows], amp_mask)
+        if routing is not None and self._avatar is not None and in_trial and len(self._m_rows):
+            rows = self._m_rows
+            lv = live[rows]
+            av_step = self._avatar.step(est.theta[rows], self._m_obs & lv, est.amp_p_pos[rows],
+                                        est.amp_p_neg[rows], self._m_amp & lv)
             self._avatar_x = av_step.x
-        # ---- order parameters over the trial's live humans (the replaced one excluded)
+        # ---- order parameters over the trial's live network humans (the replaced one excluded)
         r_net = r_tot = math.nan
-        if routing is not None and members:
-            hm = [p for p in members if p != routing.replaced and live[self._rows[p]]]
-            if hm:
-                th = est.theta[[self._rows[p] for p in hm]]
-                r_net = float(order_parameter(th[None, :])[0])
-                th_tot = np.append(th, self._avatar.theta) if (av_step is not None) else th
-                r_tot = float(order_parameter(th_tot[None, :])[0])
+        if routing is not None and len(self._m_rows):
+            sel = self._m_rows[self._m_net & live[self._m_rows]]
+            if sel.size:
+                z = np.exp(1j * est.theta[sel])
+                r_net = float(abs(z.mean()))
+                if av_step is not None:
+                    r_tot = float(abs((z.sum() + np.exp(1j * self._avatar.theta)) / (sel.size + 1)))
+                else:
+                    r_tot = r_net
                 if state == "trial":
                     with self._lock:
                         self._order_sum += (r_net, r_tot)
@@ -588,41 +620,41 @@ class Coordinator:
 
     def _publish_views(self, k: int, now: int, state: str, trial_index, live: np.ndarray) -> None:
         routing = self._routing
-        show = state in BALL_STATES
+        show = state in BALL_STATES and routing is not None
         ti = "null" if trial_index is None else str(int(trial_index))
-        xs_str: dict[int | str, str] = {}
-        if show and routing is not None:
-            for p, r in self._rows.items():
-                if live[r]:
-                    xs_str[p] = _fmt(min(X_LIMIT, max(-X_LIMIT, self._x[r])))
-            if self._avatar is not None:
-                xs_str[AVATAR] = _fmt(self._avatar_x)
+        head = f'"tick":{k},"server_time_ns":{now},"state":"{state}","trial_index":{ti},"balls":['
+        if show:
+            xs = np.clip(self._x, -X_LIMIT, X_LIMIT).tolist()
+            xs_str = [repr(v) for v in xs]
+            xs_str.append(repr(float(self._avatar_x)))  # index -1: the avatar
+            live_ext = np.append(live, self._avatar is not None)
+            all_live = bool(live_ext.all())
         z = self._z
         for pid in sorted(self._present):
-            balls: list[tuple[int, str]] = []
             instr = "move"
-            if routing is not None and pid in routing.slots:
-                if pid == routing.replaced and show:
-                    instr = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
-                    instr = "rest" if instr == "rest" else "move"
-                if show:
-                    for slot, ident in enumerate(routing.slots[pid], start=1):
-                        xs = xs_str.get(ident)
-                        if xs is not None:
-                            balls.append((slot, xs))
-            body = ",".join(f'{{"slot":{s},"x":{x}}}' for s, x in balls)
-            payload = (f'{{"v":1,"participant":{pid},"tick":{k},"server_time_ns":{now},'
-                       f'"state":"{state}","trial_index":{ti},"balls":[{body}],'
-                       f'"instruction":"{instr}"}}').encode()
+            body = ""
+            idx = None
+            if show and pid in routing.slots:
+                if pid == routing.replaced:
+                    beh = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
+                    instr = "rest" if beh == "rest" else "move"
+                idx = self._v_idx[pid]
+                if idx:
+                    if all_live or live_ext[idx].all():  # the common case: one C-level format call
+                        body = self._v_tpl[pid] % tuple(xs_str[i] for i in idx)
+                    else:  # somebody is missing: leave their row empty
+                        body = ",".join(f'{{"slot":{s + 1},"x":{xs_str[i]}}}'
+                                        for s, i in enumerate(idx) if live_ext[i])
+            payload = (f'{{"v":1,"participant":{pid},{head}{body}],"instruction":"{instr}"}}').encode()
             pub = self._view_pubs.get(pid)
             if pub is None:
                 import zenoh
                 pub = self._view_pubs[pid] = z.declare_publisher(
-                    keys.view(self.session_id, pid), express=True,
+                    keys.view(self.session_id, pid), express=False,
                     congestion_control=zenoh.CongestionControl.DROP)
             pub.put(payload)
-            if self.record_views:
-                self._sink.put(keys.TOPIC_VIEW, _lazy_view(pid, k, now, state, trial_index, balls, instr), now)
+            if self.record_views and self._sink.sink is not None:
+                self._sink.put(keys.TOPIC_VIEW, _lazy_view_bytes(payload), now)
         self.counts["views_sent"] += len(self._present)
 
     def _periodic(self, now: int) -> None:
@@ -778,9 +810,8 @@ class Coordinator:
         self._sink.put(keys.TOPIC_ACK, ack, recv)
 
 
-def _lazy_view(pid, k, now, state, trial_index, balls, instr):
+def _lazy_view_bytes(payload: bytes):
+    """The View record, parsed from the bytes sent, in the sink thread (not the tick's)."""
     def build():
-        return View.model_construct(
-            v=1, participant=pid, tick=k, server_time_ns=now, state=state, trial_index=trial_index,
-            balls=[BallSlot.model_construct(slot=s, x=float(x)) for s, x in balls], instruction=instr)
+        return View.model_validate_json(payload)
     return build
