@@ -34,6 +34,9 @@ RHO_OF = {"r_net": "rho_net", "r_tot": "rho_tot"}
 #: at least this long, else the recorded Algorithm-1 phases (the Hilbert phase of a few cycles is
 #: dominated by its edge effects; measured on simulated sessions, see docs/analysis.md).
 AUTO_HILBERT_MIN_S = 15.0
+#: Per-step frequency jitter (rad/s) of the replications when the Solo trials are too short to
+#: measure it (the participant profiles' default ``frequency_jitter_std``).
+DEFAULT_JITTER = 0.3
 
 
 def _clean(x):
@@ -134,13 +137,13 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
         jit, how = float(jitter_std), "given"
     elif math.isfinite(jit_cycles):
         jit, how = jit_cycles, "Solo cycle durations"
-    elif est is not None and math.isfinite(est.jitter_std):
-        jit, how = est.jitter_std, "coupling-fit residuals (biased high by phase-estimation noise)"
-        notes.append(f"only {n_cycles} Solo cycles: frequency jitter from the coupling-fit residuals "
-                     f"({jit:.3g} rad/s), an upper bound; give --jitter to override")
     else:
-        jit, how = 0.0, "none"
-        notes.append("frequency jitter not estimable: replications use constant frequencies")
+        jit, how = DEFAULT_JITTER, "default (too few Solo cycles to estimate it)"
+        notes.append(f"only {n_cycles} Solo cycles (< 10): replications use the default frequency "
+                     f"jitter {DEFAULT_JITTER} rad/s (the participant profiles' default); give "
+                     "--jitter to override. The coupling-fit residual estimate "
+                     f"({_f(est.jitter_std if est else None)} rad/s) is reported but not used: it is "
+                     "dominated by phase-estimation noise.")
     coupling["jitter_used"], coupling["jitter_method"] = jit, how
     if replicate and est is not None and est.identifiable and math.isfinite(est.c):
         for tr in session.trials:
@@ -273,6 +276,36 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
     L.append("")
     for fig in figures:
         L += [f"![{Path(fig).stem}]({Path(fig).name})", ""]
+    conds = _order_conditions([c for g in groups for c in g["conditions"]])
+    if groups and conds:
+        L += ["## Summary", "", "The paper's metric per condition, real mean (one-sided exact Wilcoxon p "
+              "vs P) | synthetic mean:", "",
+              "| group | " + " | ".join(conds) + " |", "|---|" + "---|" * len(conds)]
+        for g in groups:
+            cells = []
+            for c in conds:
+                e = g["conditions"].get(c)
+                if e is None:
+                    cells.append("–")
+                    continue
+                w = e.get("wilcoxon_vs_P")
+                cells.append(f"{_f(e['real_mean'])}" + (f" ({_p(w['pvalue'])})" if w else "")
+                             + f" \| {_f(e['synthetic_mean'])}")
+            L.append(f"| {g['group']} | " + " | ".join(cells) + " |")
+        L.append("")
+        qconds = [c for c in _order_conditions([c for g in groups for c in g["questionnaire"]])]
+        if qconds:
+            L += ["Questionnaire, % correct answers (one-sided z-test p vs the recorded chance level):", "",
+                  "| group | " + " | ".join(qconds) + " |", "|---|" + "---|" * len(qconds)]
+            for g in groups:
+                cells = []
+                for c in qconds:
+                    q = g["questionnaire"].get(c)
+                    cells.append("–" if not q or q.get("proportion") is None else
+                                 f"{100 * q['proportion']:.0f} % ({_p(q.get('pvalue'))}; chance "
+                                 f"{100 * q['chance']:.0f} %)")
+                L.append(f"| {g['group']} | " + " | ".join(cells) + " |")
+            L.append("")
     for g in groups:
         L += [f"## Group `{g['group']}`", ""]
         if g.get("truncated"):
