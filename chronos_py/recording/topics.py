@@ -33,8 +33,8 @@ def register(name: str, model: str, writer: str, description: str) -> Topic:
 
 # Written by the protocol runner (chronos_py.protocol).
 TRIAL = register("/trial", "chronos_py.protocol.records.TrialEvent", "runner",
-                 "trial bookkeeping: scheduled, countdown, started, stopped, aborted; the applied "
-                 "condition setup (graph, avatar, replaced participant)")
+                 "trial bookkeeping: countdown (with the applied set-up: graph, avatar, replaced "
+                 "participant), started, stopped (online <r>, missing participants), aborted")
 QUESTIONNAIRE = register("/questionnaire", "chronos_py.protocol.records.QuestionnaireResult", "runner",
                          "one per participant per trial: the answer (or timeout), options shown, "
                          "chance level 1/options, the true avatar slot, correct or not")
@@ -61,3 +61,47 @@ register("/slots", _R + "SlotAssignment", "coordinator", "per trial: slot -> ide
 register("/trial_config", _R + "TrialConfig", "coordinator", "the interaction set-up as applied by the coordinator")
 register("/rejected", _R + "RejectedInput", "coordinator", "a refused payload, its reason and the running count")
 register("/tick_stats", _R + "TickStats", "coordinator", "1 Hz tick pacing statistics")
+
+
+def model_class(topic: Topic):
+    """Import the model class of ``topic``."""
+    import importlib
+    mod, _, cls = topic.model.rpartition(".")
+    return getattr(importlib.import_module(mod), cls)
+
+
+def markdown_table() -> str:
+    """The channel table of docs/recording.md (topic, model, writer, fields with units)."""
+    rows = ["| topic | schema (model) | written by | content | fields |",
+            "|---|---|---|---|---|"]
+    for t in TOPICS.values():
+        M = model_class(t)
+        fields = []
+        for f, info in M.model_fields.items():
+            d = (info.description or "").replace("|", "/")
+            fields.append(f"`{f}`" + (f": {d}" if d and d != "integer nanoseconds" else ""))
+        rows.append(f"| `{t.name}` | `{t.model}` | {t.writer} | {t.description} | {'; '.join(fields)} |")
+    return "\n".join(rows)
+
+
+BEGIN, END = "<!-- BEGIN TOPICS (generated: python -m chronos_py.recording.topics --write DOC) -->", "<!-- END TOPICS -->"
+
+
+def write_docs(path) -> bool:
+    """Replace the generated table in ``path`` (between BEGIN/END markers); True if it changed."""
+    from pathlib import Path
+    p = Path(path)
+    text = p.read_text()
+    a, b = text.index(BEGIN) + len(BEGIN), text.index(END)
+    new = text[:a] + "\n" + markdown_table() + "\n" + text[b:]
+    if new != text:
+        p.write_text(new)
+    return new != text
+
+
+if __name__ == "__main__":
+    import sys
+    if len(sys.argv) == 3 and sys.argv[1] == "--write":
+        print("updated" if write_docs(sys.argv[2]) else "up to date", sys.argv[2])
+    else:
+        print(markdown_table())

@@ -113,6 +113,8 @@ def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
     assert not r.truncated and not r.decode_errors
     with open(path, "rb") as f:
         assert make_reader(f).get_summary().statistics.message_count == sum(r.message_counts.values())
+    from chronos_py.recording.topics import TOPICS
+    assert set(r.topics) <= set(TOPICS), set(r.topics) - set(TOPICS)  # all documented
     for name in ("session", "protocol", "schedule", "roster", "policies", "software", "host"):
         assert name in r.metadata, name
     assert r.metadata["protocol"]["name"] == "demo"
