@@ -20,8 +20,9 @@ its view says "rest"; it answers each questionnaire prompt with a seeded random 
 ``answer_delay_s``, and re-sends until acknowledged. Everything random is seeded by
 ``(seed, participant id)``.
 
-:class:`SyntheticHuman` is the pure model (time passed in); :class:`SynthRunner` connects a set of
-them to a session over Zenoh.
+:class:`SynthGroup` is the pure model of several humans (time passed in; one batched Algorithm 1
+state), :class:`SyntheticHuman` one of them; :class:`SynthRunner` connects a group to a session
+over Zenoh.
 """
 
 from __future__ import annotations
@@ -102,88 +103,139 @@ def default_humans(pids: Sequence[int], seed: int) -> dict[int, HumanParams]:
     return out
 
 
+class SynthGroup:
+    """Several synthetic humans with one batched Algorithm 1 state (pure: times in ns passed in).
+
+    Every (human, slot) pair is one row of a shared estimator, so a step costs one vectorized
+    Algorithm 1 call for the whole group plus a few scalar operations per human.
+    """
+
+    def __init__(self, humans: dict[int, HumanParams], rngs: dict[int, np.random.Generator],
+                 dt: float = 0.025, estimator: PhaseEstimatorParams = PhaseEstimatorParams()):
+        self.p = dict(humans)
+        self.rng = dict(rngs)
+        self.dt = float(dt)
+        self.est_params = estimator
+        self.theta = {pid: float(wrap(h.theta0)) for pid, h in humans.items()}
+        self.started = {pid: False for pid in humans}
+        self.state = {pid: "waiting" for pid in humans}
+        self.instruction = {pid: "move" for pid in humans}
+        self._views = {pid: deque(maxlen=400) for pid in humans}  # (perceive_at_ns, View)
+        self.last_view: dict[int, View | None] = {pid: None for pid in humans}
+        self._last_tick: dict[int, int | None] = {pid: None for pid in humans}
+        self._trial_key: dict[int, object] = {pid: None for pid in humans}
+        self._rows: dict[tuple[int, int], int] = {}
+        self._est = init_state(0, estimator)
+
+    def observe(self, pid: int, view: View, t_ns: int) -> None:
+        """``pid``'s view arrived at ``t_ns``; it will be perceived after the reaction delay."""
+        p = self.p[pid]
+        d = p.reaction_delay_s
+        if p.reaction_delay_jitter_s:
+            d = max(0.0, d + p.reaction_delay_jitter_s * float(self.rng[pid].standard_normal()))
+        self._views[pid].append((t_ns + int(d * 1e9), view))
+        if view.state in MOVING_STATES:
+            self.started[pid] = True  # the countdown is heard at once; the balls are perceived late
+
+    def _row(self, pid: int, slot: int) -> int:
+        r = self._rows.get((pid, slot))
+        if r is None:
+            r = self._rows[(pid, slot)] = len(self._rows)
+            one = init_state(1, self.est_params)
+            self._est = type(self._est)(*(np.concatenate([getattr(self._est, f), getattr(one, f)])
+                                          for f in self._est.__dataclass_fields__))
+        return r
+
+    def step(self, t_ns: int) -> dict[int, float]:
+        """Advance every human one 40 Hz step at ``t_ns``; returns their hand positions x."""
+        coupled: dict[int, list[int]] = {}
+        upd_rows, upd_x, upd_dt, reset_rows = [], [], [], []
+        for pid, q in self._views.items():
+            v = None
+            while q and q[0][0] <= t_ns:
+                v = q.popleft()[1]
+            if v is not None:
+                self.last_view[pid] = v
+                self.state[pid], self.instruction[pid] = v.state, v.instruction
+            v = self.last_view[pid]
+            if v is None or v.state not in MOVING_STATES or not v.balls or self.instruction[pid] == "rest":
+                continue
+            key = v.trial_index
+            if key != self._trial_key[pid]:  # a new trial: new slots, restart their estimators
+                self._trial_key[pid] = key
+                self._last_tick[pid] = None
+                reset_rows += [r for (hp, _), r in self._rows.items() if hp == pid]
+            rows = [self._row(pid, b.slot) for b in v.balls]
+            if v.tick != self._last_tick[pid]:  # a new view: one Algorithm 1 step over the ticks elapsed
+                last = self._last_tick[pid]
+                gap = min(max(v.tick - last, 1), 4) if last is not None else 1
+                upd_rows += rows
+                upd_x += [b.x for b in v.balls]
+                upd_dt += [self.dt * gap] * len(rows)
+                self._last_tick[pid] = v.tick
+            coupled[pid] = rows
+        n = len(self._rows)
+        if reset_rows:
+            ns = self._est.n_samples.copy()
+            ns[reset_rows] = 0
+            self._est = type(self._est)(*(ns if f == "n_samples" else getattr(self._est, f)
+                                          for f in self._est.__dataclass_fields__))
+        if upd_rows and n:
+            pos = np.zeros(n)
+            dts = np.full(n, self.dt)
+            active = np.zeros(n, bool)
+            pos[upd_rows] = upd_x
+            dts[upd_rows] = upd_dt
+            active[upd_rows] = True
+            self._est = estimator_step(self._est, pos, dts, self.est_params, active=active)
+        theta_est = self._est.theta.tolist() if n else []
+        out = {}
+        for pid, p in self.p.items():
+            moving = self.state[pid] in MOVING_STATES
+            if self.instruction[pid] == "rest" and moving:
+                out[pid] = 0.0
+                continue
+            th = self.theta[pid]
+            coupling = 0.0
+            rows = coupled.get(pid)
+            if rows:
+                if p.normalization == "degree":
+                    g = p.coupling / len(rows)
+                elif p.normalization == "group_size":
+                    g = p.coupling / p.n_humans
+                else:
+                    g = p.coupling
+                coupling = g * sum(math.sin(theta_est[r] - th) for r in rows)
+            rng = self.rng[pid]
+            if self.started[pid]:
+                omega = p.omega_mean + (p.jitter_std * float(rng.standard_normal()) if p.jitter_std else 0.0)
+                th = float(wrap(th + self.dt * (omega + coupling)))
+                self.theta[pid] = th
+            c = math.cos(th)
+            x = (p.amplitude_pos if c >= 0 else p.amplitude_neg) * c
+            if p.motor_noise_std:
+                x += p.motor_noise_std * float(rng.standard_normal())
+            out[pid] = float(min(X_LIMIT, max(-X_LIMIT, x)))
+        return out
+
+
 class SyntheticHuman:
-    """The model of one participant (pure: times in ns passed in)."""
+    """One synthetic human (a :class:`SynthGroup` of one), for tests and single use."""
 
     def __init__(self, pid: int, params: HumanParams, rng: np.random.Generator, dt: float = 0.025,
                  estimator: PhaseEstimatorParams = PhaseEstimatorParams()):
-        self.pid, self.p, self.rng, self.dt = pid, params, rng, float(dt)
-        self.est_params = estimator
-        self.theta = float(wrap(params.theta0))
-        self.started = False
-        self._views: deque = deque(maxlen=400)  # (perceive_at_ns, View)
-        self._trial_key = None
-        self._slot_rows: dict[int, int] = {}
-        self._est = init_state(0, estimator)
-        self._last_tick: int | None = None
-        self.last_view: View | None = None
-        self.state = "waiting"
-        self.instruction = "move"
+        self.pid = pid
+        self.group = SynthGroup({pid: params}, {pid: rng}, dt, estimator)
+
+    @property
+    def theta(self) -> float:
+        return self.group.theta[self.pid]
 
     def observe(self, view: View, t_ns: int) -> None:
-        """A view arrived at ``t_ns``; it will be perceived after the reaction delay."""
-        d = self.p.reaction_delay_s
-        if self.p.reaction_delay_jitter_s:
-            d = max(0.0, d + self.p.reaction_delay_jitter_s * float(self.rng.standard_normal()))
-        self._views.append((t_ns + int(d * 1e9), view))
-        if view.state in MOVING_STATES:
-            self.started = True  # the countdown is heard at once; the balls are perceived late
-
-    def _perceived(self, t_ns: int) -> View | None:
-        v = None
-        while self._views and self._views[0][0] <= t_ns:
-            v = self._views.popleft()[1]
-        if v is not None:
-            self.last_view = v
-        return self.last_view
+        self.group.observe(self.pid, view, t_ns)
 
     def step(self, t_ns: int) -> float:
-        """Advance one 40 Hz step at ``t_ns`` and return the hand position x."""
-        v = self._perceived(t_ns)
-        if v is not None:
-            self.state, self.instruction = v.state, v.instruction
-        moving = self.state in MOVING_STATES
-        if self.instruction == "rest" and moving:
-            return 0.0
-        coupling = 0.0
-        if v is not None and moving and v.balls:
-            key = (v.trial_index, v.state == "trial" or v.state == "countdown")
-            if key != self._trial_key:
-                self._trial_key = key
-                self._slot_rows, self._est = {}, init_state(0, self.est_params)
-                self._last_tick = None
-            for b in v.balls:
-                if b.slot not in self._slot_rows:
-                    self._slot_rows[b.slot] = len(self._slot_rows)
-                    one = init_state(1, self.est_params)
-                    self._est = type(self._est)(*(np.concatenate([getattr(self._est, f), getattr(one, f)])
-                                                  for f in self._est.__dataclass_fields__))
-            if v.tick != self._last_tick:  # a new view: one Algorithm 1 step over the ticks elapsed
-                gap = v.tick - self._last_tick if self._last_tick is not None else 1
-                pos = np.full(len(self._slot_rows), np.nan)
-                for b in v.balls:
-                    pos[self._slot_rows[b.slot]] = b.x
-                self._est = estimator_step(self._est, pos, self.dt * min(max(gap, 1), 4), self.est_params,
-                                           active=np.isfinite(pos))
-                self._last_tick = v.tick
-            seen = np.array([self._slot_rows[b.slot] for b in v.balls])
-            th = self._est.theta[seen]
-            n_seen = len(seen)
-            if self.p.normalization == "degree":
-                g = self.p.coupling / n_seen
-            elif self.p.normalization == "group_size":
-                g = self.p.coupling / self.p.n_humans
-            else:
-                g = self.p.coupling
-            coupling = g * float(np.sin(th - self.theta).sum())
-        if self.started:
-            omega = self.p.omega_mean + self.p.jitter_std * float(self.rng.standard_normal())
-            self.theta = float(wrap(self.theta + self.dt * (omega + coupling)))
-        c = math.cos(self.theta)
-        x = (self.p.amplitude_pos if c >= 0 else self.p.amplitude_neg) * c
-        if self.p.motor_noise_std:
-            x += self.p.motor_noise_std * float(self.rng.standard_normal())
-        return float(min(X_LIMIT, max(-X_LIMIT, x)))
+        return self.group.step(t_ns)[self.pid]
 
 
 class SynthRunner:
@@ -201,8 +253,9 @@ class SynthRunner:
         self.duration_s = duration_s
         self.exit_on_end = exit_on_end
         self.answer_delay_ns = int(answer_delay_s * 1e9)
-        self.humans = {pid: SyntheticHuman(pid, p, np.random.default_rng([seed, pid]), 1.0 / rate_hz)
-                       for pid, p in humans.items()}
+        self.humans = dict(humans)
+        self.group = SynthGroup(humans, {pid: np.random.default_rng([seed, pid]) for pid in humans},
+                                1.0 / rate_hz)
         self._rng = {pid: random.Random(seed * 1000003 + pid) for pid in humans}
         self.instance = {pid: random.Random(seed * 7919 + pid + 17).randrange(1, 2**53 - 1) for pid in humans}
         self._lock = threading.Lock()
@@ -262,10 +315,9 @@ class SynthRunner:
         except WireError as e:
             log.warning("%s", e)
             return
-        h = self.humans.get(v.participant)
-        if h is not None:
+        if v.participant in self.humans:
             with self._lock:
-                h.observe(v, t)
+                self.group.observe(v.participant, v, t)
                 self.views_received += 1
 
     def _on_control(self, sample) -> None:
@@ -333,7 +385,7 @@ class SynthRunner:
             if self.exit_on_end and self.ended.is_set():
                 break
             with self._lock:
-                xs = {pid: h.step(now) for pid, h in self.humans.items()}
+                xs = self.group.step(now)
                 due = [(q, d) for q, d in self._prompts.items() if not d["acked"] and d["next_ns"] <= now]
                 for _, d in due:
                     d["next_ns"] = now + 1_000_000_000

@@ -179,6 +179,7 @@ class Coordinator:
         self._subs: list = []
         self._token = None
         self.on_tick: Callable[[int], None] | None = None  # test/benchmark hook, runs in the tick thread
+        self.tick_wake_mono_ns = 0  # monotonic ns at which the current tick started
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Coordinator":
@@ -533,6 +534,7 @@ class Coordinator:
 
     def _tick(self, k: int) -> None:
         wake_mono = time.monotonic_ns()
+        self.tick_wake_mono_ns = wake_mono
         now = self.clock.to_server(wake_mono)
         self.tick = k
         if self._pending_routing is not None:

@@ -61,3 +61,23 @@ def test_seeded_profiles():
     assert a == b and a[4].omega_mean == a[1].omega_mean  # pid 4 wraps to human 0
     assert a[2].reaction_delay_s == 0.2
     assert default_humans([1, 2], 0) == default_humans([1, 2], 0)
+
+
+def test_batched_group_equals_individual_humans():
+    from chronos_py.clients.synth import SynthGroup
+    params = {p: HumanParams(omega_mean=3.8 + 0.2 * p, jitter_std=0.3, coupling=1.5, theta0=0.3 * p,
+                             reaction_delay_s=0.05 * p, reaction_delay_jitter_s=0.01, motor_noise_std=0.05)
+              for p in (1, 2, 3)}
+    group = SynthGroup(params, {p: np.random.default_rng([9, p]) for p in params})
+    solo = {p: SyntheticHuman(p, params[p], np.random.default_rng([9, p])) for p in params}
+    for k in range(300):
+        t = k * DT_NS
+        trial = 0 if k < 150 else 1
+        for p in params:
+            v = View(participant=p, tick=k, server_time_ns=t, state="trial", trial_index=trial,
+                     balls=[BallSlot(slot=s, x=2.5 * math.cos(0.11 * k + s + p)) for s in (1, 2)])
+            group.observe(p, v, t)
+            solo[p].observe(v, t)
+        xs = group.step(t)
+        for p in params:
+            assert xs[p] == pytest.approx(solo[p].step(t), abs=1e-12)
