@@ -290,7 +290,7 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
                     continue
                 w = e.get("wilcoxon_vs_P")
                 cells.append(f"{_f(e['real_mean'])}" + (f" ({_p(w['pvalue'])})" if w else "")
-                             + f" \| {_f(e['synthetic_mean'])}")
+                             + " \\| " + _f(e["synthetic_mean"]))
             L.append(f"| {g['group']} | " + " | ".join(cells) + " |")
         L.append("")
         qconds = [c for c in _order_conditions([c for g in groups for c in g["questionnaire"]])]

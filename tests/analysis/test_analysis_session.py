@@ -107,3 +107,21 @@ def test_truncated_and_recovered_recording_still_analyses(simulated_recording, t
     np.testing.assert_array_equal(last_ok.theta, ref.theta)
     a = analyse_session(s2, window_s=2.0, n_replications=1)
     assert a["n_trials"] == len(s2.trials) and "P" in a["conditions"]
+
+
+def test_cli_folder_of_sessions_is_groups(simulated_recording, tmp_path, capsys):
+    from chronos_py.analysis.simulated_session import write_simulated_session
+
+    folder = tmp_path / "groups"
+    folder.mkdir()
+    (folder / "a.mcap").write_bytes(simulated_recording.read_bytes())
+    write_simulated_session(folder / "b.mcap", seed=5, session_id="second", trial_s=3.0,
+                            conditions=("Solo", "Solo", "P", "CA", "P", "CA"))
+    assert analyze.main([str(folder), "--json", "--replications", "0", "--rho-window", "1",
+                         "--out", str(tmp_path / "out")]) == 0
+    groups = json.loads(capsys.readouterr().out)["groups"]
+    assert [g["group"] for g in groups] == ["simulated", "second"]
+    assert list(groups[1]["conditions"]) == ["P", "CA"] and groups[1]["replications_per_trial"] == 0
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "## Group `simulated`" in report and "## Group `second`" in report
+    assert "| second |" in report  # the summary row of the second group
