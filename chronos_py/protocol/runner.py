@@ -597,12 +597,13 @@ class SessionMachine:
 # ---------------------------------------------------------------------------- driver
 def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Event | None = None,
                  console: TextIO | None = sys.stdout, poll_s: float = 0.01,
-                 progress_every_s: float | None = None) -> SessionSummary:
+                 progress_every_s: float | None = None, linger_s: float = 1.0) -> SessionSummary:
     """Run ``plan`` on ``coordinator`` until the protocol ends or ``stop`` is set (blocking).
 
     ``recorder``: the session's recorder (runner records go to it; if it has ``add_tap`` the
     coordinator's ``/phases`` records feed the Solo frequency estimate). ``console``: progress
-    lines (None: silent). Returns the summary; ``summary.exit_code`` is 0 when finished.
+    lines (None: silent). ``linger_s``: time the coordinator keeps running after the end so the
+    clients receive the "end" state. Returns the summary; ``summary.exit_code`` is 0 when finished.
     """
     phase_log = PhaseLog()
     resume = plan.resume
@@ -662,6 +663,10 @@ def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Ev
                 stop.wait(poll_s)
             else:
                 time.sleep(poll_s)
+        # keep the coordinator running a moment so that every client receives the "end" state
+        t_end = time.monotonic() + max(0.0, linger_s)
+        while time.monotonic() < t_end:
+            time.sleep(min(0.05, max(0.0, t_end - time.monotonic())))
     except BaseException as exc:
         if not machine.done:
             reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__

@@ -248,3 +248,40 @@ def test_kill_9_mid_trial_then_recover_and_resume(tmp_path):
     assert solo2 == solo1 and len(solo1) == 5  # carried over, not re-estimated
     assert re.search(r"session \S+ \(demo\): finished", out) and "1 in earlier" not in out
     assert "2 in earlier parts" in out
+
+
+def test_sigterm_mid_trial_finishes_the_file_and_marks_the_trial_aborted(tmp_path):
+    proto = lab_protocol(tmp_path, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
+    rec = tmp_path / "rec"
+    proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
+    lines = []
+    try:
+        t_end = time.monotonic() + 60
+        while time.monotonic() < t_end:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            lines.append(line)
+            if re.match(r"\[2/6\] \S+: trial", line):
+                time.sleep(0.5)
+                proc.send_signal(signal.SIGTERM)  # the server only: it stops its synthetic humans itself
+                break
+        out = "".join(lines) + proc.communicate(timeout=60)[0]
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(10)
+    assert proc.returncode == 1, out[-3000:]
+    assert re.search(r"session \S+ \(demo\): aborted \(stopped by signal\)", out)
+    assert "resume with: chronos-server --resume" in out
+    path = recording_path(out)
+    r = RecordingReader(path)
+    assert not r.truncated  # finished cleanly: summary and footer written
+    with open(path, "rb") as f:
+        assert make_reader(f).get_summary() is not None
+    trials = [m.message for m in r.messages(["/trial"])]
+    assert trials[-1].event == "aborted" and trials[-1].trial_index == 1
+    assert trials[-1].reason == "stopped by signal"
+    assert [m.message.event for m in r.messages(["/session"])][-1] == "aborted"
+    time.sleep(0.5)
+    assert subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True).stdout == b""  # no orphans
