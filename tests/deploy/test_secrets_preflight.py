@@ -180,3 +180,24 @@ def test_preflight_refuses_a_read_only_file_system(tmpfs):
     disk = tmpfs("ro", "size=256k,ro")
     with pytest.raises(PreflightError, match="read-only"):
         check_recording_dir(disk, min_free_bytes=0)
+
+
+def test_generate_and_extract_cli(tmp_path):
+    import sys
+
+    full, own = tmp_path / "secrets.yaml", tmp_path / "p3.yaml"
+    r = subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-5",
+                        "--out", str(full)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([sys.executable, "-m", "chronos_py.security", "extract", str(full), "--participant", "3",
+                        "--out", str(own)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    s = load_secrets(full)
+    assert s.accounts()["synth"] == [1, 2, 3, 4, 5] and sorted(s.participants) == [1, 2, 3, 4, 5]
+    assert load_credentials(own) == s.participants[3]
+    for f in (full, own):
+        assert f.stat().st_mode & 0o077 == 0
+    assert s.participants[3].password not in r.stdout + r.stderr      # never printed
+    r = subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1",
+                        "--out", str(full)], capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0 and "exists" in (r.stdout + r.stderr)
