@@ -42,12 +42,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--leap-hand", choices=("any", "left", "right"), default="any")
     p.add_argument("--fullscreen", action="store_true", help="open fullscreen (F11 toggles)")
     p.add_argument("--size", default="1024x640", metavar="WxH", help="window size in pixels (default 1024x640)")
-    p.add_argument("--fps", type=float, default=60.0, help="frame-rate cap (drawing only; default 60)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="frame rate of the drawing (default: the display's refresh rate); "
+                        "the 40 Hz publishing does not depend on it")
     p.add_argument("--save-input", default=None, metavar="FILE",
                    help="also write the published positions to FILE (a file usable with --input file:FILE)")
     p.add_argument("--screenshots", default=None, metavar="DIR",
                    help="save one PNG (+ JSON of what was drawn) of each screen the first time it is shown")
     p.add_argument("--max-seconds", type=float, default=None, help="quit after this many seconds")
+    p.add_argument("--linger", type=float, default=5.0, metavar="S",
+                   help="seconds the end screen stays before the client quits (default 5)")
     p.add_argument("--stay", action="store_true", help="keep the window open when the session is over")
     p.add_argument("--secrets", default=None, metavar="FILE",
                    help="this participant's account (user + password) when the server requires one; "
@@ -122,7 +126,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"chronos-client: participant {args.participant}, input {args.input}, server {endpoints}", flush=True)
     app = ParticipantApp(args.participant, device, link_factory, endpoint=endpoints, size=size,
                          fullscreen=args.fullscreen, fps=args.fps,
-                         exit_after_end_s=None if args.stay else 5.0, max_seconds=args.max_seconds,
+                         exit_after_end_s=None if args.stay else max(0.0, args.linger), max_seconds=args.max_seconds,
                          screenshot_dir=args.screenshots, save_input=args.save_input,
                          log=lambda m: print(m, flush=True))
     try:

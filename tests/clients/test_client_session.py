@@ -341,3 +341,32 @@ def test_server_loss_shown_and_reconnect_by_itself(tmp_path, shots_dir):
         assert lost_after < 4.0
     finally:
         server.stop()
+
+
+def test_cli_end_to_end(tmp_path):
+    """chronos-client as a subprocess: a participant plays a tiny session to its end (exit 0,
+    screenshots of its screens), and one with a number outside the roster is refused (exit 3)."""
+    server = Server(free_tcp_port(), "--participants", "2", "--synthetic", "1", "--countdown", "1",
+                    "--duration", "2", "--avatar", "none", "--wait-timeout", "20")
+    env = dict(os.environ, SDL_VIDEODRIVER="dummy")
+    sine = _sine_file(tmp_path / "sine.csv")
+    common = ["--connect", server.endpoint, "--no-multicast-scouting", "--input", f"file:{sine}",
+              "--size", "640x400", "--linger", "1"]
+    try:
+        good = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.client", "-p", "2", *common,
+                                 "--screenshots", str(tmp_path / "shots"), "--max-seconds", "40"],
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        bad = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.client", "-p", "9", *common,
+                                "--max-seconds", "8"],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+        out_good, _ = good.communicate(timeout=60)
+        out_bad, _ = bad.communicate(timeout=60)
+    finally:
+        server.stop()
+    assert good.returncode == 0, out_good
+    for line in ("connected as participant 2", "screen countdown", "screen trial", "screen end"):
+        assert line in out_good, out_good
+    assert "published" in out_good and "0 bad messages" in out_good
+    assert {p.stem for p in (tmp_path / "shots").glob("*.png")} >= {"countdown", "trial", "end"}
+    assert bad.returncode == 3, out_bad
+    assert "REJECTED" in out_bad and "not in this session" in out_bad

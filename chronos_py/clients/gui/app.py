@@ -30,6 +30,7 @@ __all__ = ["ParticipantApp"]
 class ParticipantApp:
     """One participant's window (see the module docstring).
 
+    ``fps=None`` draws at the display's refresh rate (60 when unknown).
     ``device`` is an :class:`~chronos_py.clients.gui.input_devices.InputDevice` (a
     :class:`MouseInput` gets the window's track); ``link_factory(model) -> ParticipantLink``.
     ``screenshot_dir``: save ``<screen>.png`` (+ ``<screen>.json``: the snapshot drawn) the first
@@ -38,7 +39,7 @@ class ParticipantApp:
 
     def __init__(self, participant: int, device, link_factory: Callable[[ClientModel], ParticipantLink],
                  endpoint: str = "", size: tuple[int, int] = (1024, 640), fullscreen: bool = False,
-                 fps: float = 60.0, rate_hz: float = PUBLISH_RATE_HZ, exit_after_end_s: float | None = 5.0,
+                 fps: float | None = None, rate_hz: float = PUBLISH_RATE_HZ, exit_after_end_s: float | None = 5.0,
                  max_seconds: float | None = None, screenshot_dir: str | Path | None = None,
                  screenshot_delay_s: float = 0.3, save_input: str | Path | None = None,
                  log: Callable[[str], None] = print, clock_ns: Callable[[], int] = time.monotonic_ns):
@@ -79,6 +80,12 @@ class ParticipantApp:
         self.link = self._link_factory(self.model).start()
         self.publisher = FixedRatePublisher(self._sample, self.link.send_hand, rate_hz=self.rate_hz,
                                             clock_ns=self._clock).start()
+        if self.fps is None:
+            try:
+                rates = [r for r in pygame.display.get_desktop_refresh_rates() if r > 0]
+            except (pygame.error, AttributeError):
+                rates = []
+            self.fps = float(rates[0]) if rates else 60.0
         self._pygame_clock = pygame.time.Clock()
         self._t0 = self._clock()
         return self

@@ -92,6 +92,9 @@ class ParticipantLink:
                 pass
         if z is not None:
             z.close()
+            # Zenoh drops the Python callbacks on its own threads shortly after the close; a
+            # process that begins finalizing meanwhile can abort ("exception not rethrown").
+            time.sleep(0.25)
         self.model.set_link(False, self.connect_attempts)
 
     def __enter__(self) -> ParticipantLink:
