@@ -99,10 +99,22 @@ def check_hand_sequences(r: RecordingReader) -> dict[int, tuple[int, int]]:
     return missing
 
 
+def bundled_policy_exists(name: str = "ca_dqn.pt") -> bool:
+    return (data_dir("policies") / name).exists()
+
+
 def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
-    proto = lab_protocol(tmp_path)
+    """The README's demo: `chronos-server --protocol demo.yaml --synthetic 5 --listen
+    tcp/127.0.0.1:0 --record DIR` (run.sh's flags), read back. Uses the bundled demo.yaml and its
+    policies/ca_dqn.pt; before that policy is shipped, the same protocol as a lab file with a
+    test policy."""
+    if bundled_policy_exists():
+        proto, policy_file = "demo.yaml", "ca_dqn.pt"
+    else:
+        proto, policy_file = str(lab_protocol(tmp_path)), "tracker.pt"
+        print("policies/ca_dqn.pt not shipped yet: demo.yaml as a lab file with a test policy")
     t0 = time.monotonic()
-    proc = server("--protocol", str(proto), "--record", str(tmp_path / "rec"), cwd=tmp_path)
+    proc = server("--protocol", proto, "--record", str(tmp_path / "rec"), cwd=tmp_path)
     out = finish(proc, 150)
     wall = time.monotonic() - t0
     assert proc.returncode == 0, out[-3000:]
@@ -118,7 +130,7 @@ def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
     for name in ("session", "protocol", "schedule", "roster", "policies", "software", "host"):
         assert name in r.metadata, name
     assert r.metadata["protocol"]["name"] == "demo"
-    assert "tracker.pt" in r.metadata["policies"]["json"] and "sha256" in r.metadata["policies"]["json"]
+    assert policy_file in r.metadata["policies"]["json"] and "sha256" in r.metadata["policies"]["json"]
     schedule = Schedule.model_validate_json(r.metadata["schedule"]["json"])
     by = r.by_topic()
     trials = [m.message for m in by["/trial"]]
