@@ -12,7 +12,9 @@ noisy), the action sets ``omega_a <- clip(omega_a + ACTIONS[a], *omega_bounds)``
 this very step; the humans' natural frequencies omega_i(k) are their per-episode means plus a slow
 random-walk drift plus per-step Gaussian jitter; all phases advance by forward Euler, each human
 perceiving the others (the avatar included) ``delay_i`` steps late. The reward is computed on the
-new phases (paper: r_tot^2). Episodes last ``episode_seconds``; they end by *truncation* (a time
+new phases (paper: r_tot^2; ``mix2`` = |w e^{i theta_a~} + (1 - w) q_net|^2 rewards the humans'
+coherence and the avatar's alignment with their mean phase *as the humans perceive the avatar*,
+i.e. delayed by their reaction delay). Episodes last ``episode_seconds``; they end by *truncation* (a time
 limit), never termination.
 
 Groups of different sizes share one batch by padding to the largest size: absent humans have no
@@ -41,7 +43,7 @@ from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_ste
 
 from .kinds import KIND_HISTORY, KIND_PAPER, HistoryFeatures
 
-REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net")
+REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2")
 GRAPH_KINDS: tuple[str, ...] = ("complete", "ring", "path", "star")
 
 Range = tuple[float, float]
@@ -73,7 +75,8 @@ class EnvConfig:
     avatar_theta0: Range | None = None            # None: drawn like the humans'
     omega_a0: Range = (0.0, 0.0)
     omega_bounds: tuple[float, float] = (-15.0, 15.0)
-    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net
+    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net | mix2
+    reward_avatar_weight: float = 0.5             # w of the mix2 reward
     observation: str = "true"                     # true phases | "estimated" (Algorithm 1 on x = A cos theta)
     estimated_fraction: float = 1.0               # with "estimated": share of episodes that use it
     position_amplitude: Range = (1.0, 1.0)        # per-human A for the estimated observation
@@ -251,6 +254,20 @@ class VecAvatarEnv:
         r_net, r_tot = self._order()
         return {"r_net": r_net, "r_tot": r_tot, "omega_a": self.omega_a.copy(), "k": self.k}
 
+    def _mix2(self) -> np.ndarray:
+        """|w e^{i theta_a~} + (1 - w) q_net|^2: theta_a~ the avatar's phase as each human
+        perceives it (``delay_i`` steps late), averaged over the humans; q_net their phasor."""
+        z = np.exp(1j * self.theta[:, :-1]) * self.active
+        q_net = z.sum(1) / self.n_h
+        if self._theta_hist is None:
+            za = np.exp(1j * self.theta[:, -1])
+        else:
+            idx = (self.k - self.delay[:, : self.n_max]) % self._L  # (B, n_max)
+            seen_a = self._theta_hist[idx, np.arange(self.B)[:, None], -1]
+            za = (np.exp(1j * seen_a) * self.active).sum(1) / self.n_h
+        w = self.cfg.reward_avatar_weight
+        return np.abs(w * za + (1 - w) * q_net) ** 2
+
     # --- dynamics ---------------------------------------------------------------------------
     def _coupling(self) -> np.ndarray:
         if self._theta_hist is None:
@@ -285,8 +302,11 @@ class VecAvatarEnv:
             self._update_estimate()
         obs = self._observe()
         info = self._info()
-        reward = {"r_tot2": info["r_tot"] ** 2, "r_net2": info["r_net"] ** 2,
-                  "r_tot": info["r_tot"], "r_net": info["r_net"]}[cfg.reward]
+        if cfg.reward == "mix2":
+            reward = self._mix2()
+        else:
+            reward = {"r_tot2": info["r_tot"] ** 2, "r_net2": info["r_net"] ** 2,
+                      "r_tot": info["r_tot"], "r_net": info["r_net"]}[cfg.reward]
         done = self.k >= cfg.episode_steps
         terminated = np.zeros(self.B, bool)
         truncated = np.full(self.B, done)

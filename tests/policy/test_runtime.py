@@ -109,3 +109,16 @@ def test_refuses_missing_metadata_and_wrong_shape(tmp_path):
     (tmp_path / "junk.json").write_text(json.dumps(meta))
     with pytest.raises(PolicyError, match="TorchScript"):
         load_policy(tmp_path / "junk.pt")
+
+
+def test_history_features_order_and_padding():
+    from chronos_py.policy.kinds import HistoryFeatures
+
+    h = HistoryFeatures(history_length=3, history_stride=2)
+    h.reset(1)
+    feats = [h.push(np.full((1, 3), k, np.float32)) for k in range(6)]
+    # before enough history the oldest available state is repeated
+    assert feats[0][0].tolist() == [0.0] * 9
+    assert feats[2][0, ::3].tolist() == [2.0, 0.0, 0.0]
+    assert feats[3][0, ::3].tolist() == [3.0, 1.0, 0.0]
+    assert feats[5][0, ::3].tolist() == [5.0, 3.0, 1.0]  # xi(k), xi(k - s), xi(k - 2s)
