@@ -108,8 +108,6 @@ def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, t
     files = sorted(rec_dir.glob("*.mcap"))
     assert len(files) == 1
     rec = _read(files[0])
-    print({k: len(v) for k, v in rec.items()}, file=sys.stderr)
-    os.environ.get("CHRONOS_KEEP_REC") and __import__("shutil").copy(files[0], os.environ["CHRONOS_KEEP_REC"])
 
     # -- the session went on: one uninterrupted trial, ticks without a gap through the cut
     states = [m.message["state"] for m in rec["/control"]]
@@ -153,6 +151,9 @@ def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, t
     (s_before, t_before), (s_after, t_after) = gaps[0]
     assert t_before <= t_cut + 200_000_000 and t_after >= t_restore - 200_000_000
     missing = s_after - s_before - 1
+    print(f"link cut {CUT_FOR_S:g} s: presence lost {(t_lost - t_cut) / 1e9:.2f} s after the cut, back "
+          f"{(t_back - t_restore) / 1e9:.2f} s after the restore; {missing} samples of p2 missing "
+          f"over {(t_after - t_before) / 1e9:.2f} s; others complete")
     # the synthetic human kept its 40 Hz clock while cut off: the missing seqs match the gap's duration
     assert abs(missing - (t_after - t_before) / 25e6) < 8, (missing, (t_after - t_before) / 1e9)
     # -- rejoined: samples of 2 in the trial after the link came back
