@@ -197,8 +197,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"LISTENING {listen[0]}", flush=True)
     else:
         print(f"CONNECTED {', '.join(connect)}", flush=True)
-    if not listen and args.mode == "router":
-        pass
     stop = threading.Event()
 
     def _on_signal(signum, _frame):

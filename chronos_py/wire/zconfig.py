@@ -20,8 +20,9 @@ import zenoh
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client",
                    default_listen: Sequence[str] = (), default_connect: Sequence[str] = ()) -> None:
     g = parser.add_argument_group("zenoh (standard flags)")
-    g.add_argument("-m", "--mode", choices=("router", "peer", "client"), default=default_mode,
-                   help=f"zenoh session mode (default {default_mode})")
+    g.add_argument("-m", "--mode", choices=("router", "peer", "client"), default=None,
+                   help=f"zenoh session mode (default {default_mode}; 'client' when only --connect "
+                        "is given, i.e. joining an existing router instead of embedding one)")
     g.add_argument("-e", "--connect", action="append", default=None, metavar="ENDPOINT",
                    help="endpoint to connect to, e.g. tcp/192.168.1.10:7447 (repeatable)"
                         + (f"; default {', '.join(default_connect)}" if default_connect else ""))
@@ -33,7 +34,7 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client"
                    help="zenoh config entry, e.g. --cfg 'transport/shared_memory/enabled:false'")
     g.add_argument("--no-multicast-scouting", action="store_true",
                    help="disable multicast scouting (use explicit endpoints)")
-    parser.set_defaults(_zenoh_default_listen=list(default_listen),
+    parser.set_defaults(_zenoh_default_mode=default_mode, _zenoh_default_listen=list(default_listen),
                         _zenoh_default_connect=list(default_connect))
 
 
@@ -97,7 +98,13 @@ def config_from_args(args: argparse.Namespace) -> tuple[zenoh.Config, list[str],
     else:
         listen = list(getattr(args, "_zenoh_default_listen", []))
     listen = resolve_port0(listen)
-    cfg = make_config(args.mode, listen, connect, args.config, args.cfg,
+    mode = args.mode
+    if mode is None:
+        mode = getattr(args, "_zenoh_default_mode", "client")
+        if mode == "router" and args.connect and not args.listen:
+            mode = "client"  # join the existing router mesh; do not open a router of our own
+    args.mode = mode
+    cfg = make_config(mode, listen, connect, args.config, args.cfg,
                       multicast_scouting=not args.no_multicast_scouting)
     return cfg, listen, connect
 
