@@ -267,6 +267,9 @@ def test_a_whole_session_on_screen(tmp_path, shots_dir):
         rate_tx = (seqs[-1] - seqs[0]) / ((stamps[-1] - stamps[0]) * 1e-9)
         assert rate_tx == pytest.approx(40.0, rel=0.01), rate_tx
         assert np.all(np.diff(seqs) >= 1) and len(set(seqs)) == len(seqs)
+        # nothing lost in transport while connected (reliable, BLOCK congestion control)
+        connected = [h.seq for rt, h in mine if t0 <= rt < t1]
+        assert max(connected) - min(connected) + 1 == len(connected)
         assert pub.sent >= len(mine) and app.frames < 0.8 * pub.sent  # drawn slower than published
         assert all(h.device == "file" and h.participant == PID for _, h in mine)
         for o in others:
