@@ -32,7 +32,7 @@ import pytest  # noqa: E402
 import zenoh  # noqa: E402
 
 from chronos_py.clients.gui.app import ParticipantApp  # noqa: E402
-from chronos_py.clients.gui.input_devices import RecordedInput, write_input_file  # noqa: E402
+from chronos_py.clients.gui.input_devices import RecordedInput, read_input_file, write_input_file  # noqa: E402
 from chronos_py.clients.gui.link import ParticipantLink  # noqa: E402
 from chronos_py.clients.gui.screen import COLORS, Layout, Renderer  # noqa: E402
 from chronos_py.clients.gui.state import ClientModel  # noqa: E402
@@ -357,7 +357,8 @@ def test_cli_end_to_end(tmp_path):
               "--size", "640x400", "--linger", "1"]
     try:
         good = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.client", "-p", "2", *common,
-                                 "--screenshots", str(tmp_path / "shots"), "--max-seconds", "40"],
+                                 "--screenshots", str(tmp_path / "shots"), "--max-seconds", "40",
+                                 "--save-input", str(tmp_path / "saved.csv")],
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
         bad = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.client", "-p", "9", *common,
                                 "--max-seconds", "8"],
@@ -371,5 +372,9 @@ def test_cli_end_to_end(tmp_path):
         assert line in out_good, out_good
     assert "published" in out_good and "0 bad messages" in out_good
     assert {p.stem for p in (tmp_path / "shots").glob("*.png")} >= {"countdown", "trial", "end"}
+    # --save-input wrote the published samples as a recorded input file, at 40 Hz, playing the sine
+    t_ns, x = read_input_file(tmp_path / "saved.csv")
+    assert np.median(np.diff(t_ns)) == pytest.approx(25e6, rel=0.02)
+    assert x.max() > 3.5 and x.min() < -3.5
     assert bad.returncode == 3, out_bad
     assert "REJECTED" in out_bad and "not in this session" in out_bad
