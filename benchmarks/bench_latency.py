@@ -26,9 +26,10 @@ import time
 import numpy as np
 
 
-def probe(port: int, seconds: float, session: str) -> None:
+def probe(port: int, seconds: float, session: str, align_ms: float | None) -> None:
     import zenoh
 
+    from chronos_py.clients.synth import align_correction
     from chronos_py.wire import HandSample, encode, keys
     from chronos_py.wire.zconfig import make_config
 
@@ -38,8 +39,11 @@ def probe(port: int, seconds: float, session: str) -> None:
     results, raw = [], []
     lock = threading.Lock()
 
+    last_view = [0]
+
     def on_view(s):
         t = time.monotonic_ns()
+        last_view[0] = t
         v = json.loads(s.payload.to_bytes())
         with lock:
             for ball in v["balls"]:
@@ -60,7 +64,10 @@ def probe(port: int, seconds: float, session: str) -> None:
     period = 25_000_000
     t0 = time.monotonic_ns()
     k = 0
-    while time.monotonic_ns() - t0 < seconds * 1e9:
+    t_start = t0
+    while time.monotonic_ns() - t_start < seconds * 1e9:
+        if align_ms is not None and last_view[0]:
+            t0 += align_correction(t0, last_view[0], period, int(align_ms * 1e6))
         d = t0 + k * period
         while time.monotonic_ns() < d:
             time.sleep(max(0.0, (d - time.monotonic_ns()) / 1e9))
@@ -95,11 +102,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO tick thread")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--align-lead-ms", type=float, default=None,
+                    help="participant 1 phase-locks its publishing to this many ms before the tick")
     ap.add_argument("--probe", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     session = "lat"
     if args.probe is not None:
-        probe(args.probe, args.seconds, session)
+        probe(args.probe, args.seconds, session, args.align_lead_ms)
         return 0
 
     from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
@@ -121,8 +130,10 @@ def main(argv=None) -> int:
                                   "--connect", f"tcp/127.0.0.1:{port}", "--session", session,
                                   "--no-multicast-scouting", "--no-exit-on-end",
                                   "--duration", str(args.seconds + 6)])
-        pr = subprocess.Popen([sys.executable, __file__, "--probe", str(port), "--seconds", str(args.seconds)],
-                              stdout=subprocess.PIPE, text=True)
+        pcmd = [sys.executable, __file__, "--probe", str(port), "--seconds", str(args.seconds)]
+        if args.align_lead_ms is not None:
+            pcmd += ["--align-lead-ms", str(args.align_lead_ms)]
+        pr = subprocess.Popen(pcmd, stdout=subprocess.PIPE, text=True)
         t_end = time.monotonic() + 20
         while coord.present() != {1, 2, 3, 4, 5} and time.monotonic() < t_end:
             time.sleep(0.05)
@@ -157,6 +168,7 @@ def main(argv=None) -> int:
         "processing_p50_ms": pct(proc, 50), "processing_p99_ms": pct(proc, 99),
         "raw_p50_ms": pct(raw, 50), "raw_p99_ms": pct(raw, 99),
         "missed_deadlines": stats["missed_deadlines"], "realtime": args.realtime,
+        "align_lead_ms": args.align_lead_ms,
     }
     res["transport_ratio_p50"] = res["transport_p50_ms"] / res["raw_p50_ms"]
     res["transport_ratio_p99"] = res["transport_p99_ms"] / res["raw_p99_ms"]
@@ -164,7 +176,8 @@ def main(argv=None) -> int:
         print(json.dumps(res))
         return 0
     print(f"end-to-end latency, participant 1 -> view of participant 2, ring of 5 (naive avatar), "
-          f"{args.seconds:g} s, {res['samples']} of {res['sent']} samples matched, realtime={args.realtime}")
+          f"{args.seconds:g} s, {res['samples']} of {res['sent']} samples matched, realtime={args.realtime}, "
+          f"align_lead_ms={args.align_lead_ms}")
     print(f"  end to end     p50 {res['e2e_p50_ms']:.3f} ms   p99 {res['e2e_p99_ms']:.3f} ms")
     print(f"  transport      p50 {res['transport_p50_ms']:.3f} ms   p99 {res['transport_p99_ms']:.3f} ms"
           f"   (raw zenoh via the same router: p50 {res['raw_p50_ms']:.3f} ms  p99 {res['raw_p99_ms']:.3f} ms;"

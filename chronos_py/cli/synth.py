@@ -29,6 +29,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--no-exit-on-end", action="store_true", help="keep running after the 'end' event")
     p.add_argument("--rate", type=float, default=40.0, help="publish rate, Hz (default 40)")
+    p.add_argument("--align-lead-ms", type=float, default=None, metavar="MS",
+                   help="phase-lock publishing to MS ms before the server's tick (shorter wait)")
     p.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
     return p
@@ -59,7 +61,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-synth: {e}", file=sys.stderr)
         return 2
     runner = SynthRunner(humans, cfg, session=args.session, seed=args.seed, rate_hz=args.rate,
-                         duration_s=args.duration, exit_on_end=not args.no_exit_on_end)
+                         duration_s=args.duration, exit_on_end=not args.no_exit_on_end,
+                         align_lead_ms=args.align_lead_ms)
 
     def _stop(*_):
         runner.stop_event.set()

@@ -238,6 +238,18 @@ class SyntheticHuman:
         return self.group.step(t_ns)[self.pid]
 
 
+VIEW_DELAY_NS = 1_000_000  # assumed tick start -> view arrival (processing + transport)
+
+
+def align_correction(t0: int, last_view_ns: int, period: int, lead_ns: int, gain: float = 0.2) -> int:
+    """Shift (ns) of a client's 40 Hz grid ``t0 + k period`` towards publishing ``lead_ns`` before
+    the server's tick, whose phase is inferred from the last view's arrival. A first-order
+    phase-locked loop: each call removes ``gain`` of the phase error."""
+    target = (last_view_ns - VIEW_DELAY_NS - lead_ns) % period
+    err = ((target - t0 % period + period // 2) % period) - period // 2
+    return int(gain * err)
+
+
 class SynthRunner:
     """Runs synthetic humans on one Zenoh session (client mode), 40 Hz, until stopped or "end".
 
@@ -246,13 +258,18 @@ class SynthRunner:
 
     def __init__(self, humans: dict[int, HumanParams], zenoh_config, session: str = keys.DEFAULT_SESSION,
                  seed: int = 0, rate_hz: float = 40.0, duration_s: float | None = None,
-                 exit_on_end: bool = True, answer_delay_s: float = 0.5):
+                 exit_on_end: bool = True, answer_delay_s: float = 0.5,
+                 align_lead_ms: float | None = None):
         self.session_id = keys.check_session(session)
         self.cfg = zenoh_config
         self.rate_hz = rate_hz
         self.duration_s = duration_s
         self.exit_on_end = exit_on_end
         self.answer_delay_ns = int(answer_delay_s * 1e9)
+        #: publish ``align_lead_ms`` before the server's tick (phase-locked to view arrivals), so a
+        #: sample waits ~that long for the tick instead of 0-25 ms; None: free-running 40 Hz
+        self.align_ns = int(align_lead_ms * 1e6) if align_lead_ms is not None else None
+        self._last_view_ns = 0
         self.humans = dict(humans)
         self.group = SynthGroup(humans, {pid: np.random.default_rng([seed, pid]) for pid in humans},
                                 1.0 / rate_hz)
@@ -315,6 +332,7 @@ class SynthRunner:
         except WireError as e:
             log.warning("%s", e)
             return
+        self._last_view_ns = t
         if v.participant in self.humans:
             with self._lock:
                 self.group.observe(v.participant, v, t)
@@ -370,6 +388,8 @@ class SynthRunner:
         seq = {pid: 0 for pid in self.humans}
         k = 0
         while not self.stop_event.is_set():
+            if self.align_ns is not None and self._last_view_ns:
+                t0 += align_correction(t0, self._last_view_ns, period, self.align_ns)
             deadline = t0 + k * period
             now = time.monotonic_ns()
             if deadline > now:
