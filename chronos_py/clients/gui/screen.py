@@ -253,7 +253,11 @@ class Renderer:
             self._tracks_and_balls(0, (), own_x, int(lay.height * 0.68))
             self._footer("You can try your hand: the blue ball follows it.")
         elif sc in ("countdown", "trial"):
-            if snap.instruction == "rest":
+            if snap.admission == "late_join" and not snap.balls:
+                self._big("You joined during a trial.", 0.30, 0.06)
+                self._big("Please wait: you take part from the next one.", 0.45, 0.045, COLORS["muted"])
+                self._tracks_and_balls(0, (), own_x, int(lay.height * 0.68))
+            elif snap.instruction == "rest":
                 self._big("Please rest your hand during this trial.", 0.38, 0.07)
                 self._footer("Keep your hand still; the next trial will tell you when to move.")
             else:
@@ -271,7 +275,7 @@ class Renderer:
                 else:
                     self._footer("Move smoothly left and right, in time with the others.")
             if snap.admission == "late_join":
-                self._footer("You joined during a trial: you take part from the next one.", COLORS["lost"])
+                self._footer("Late join: you play from the next trial.", COLORS["lost"])
         elif sc == "rest":
             self._big("Rest.", 0.30, 0.09)
             nxt = "The next trial starts soon."
