@@ -146,7 +146,6 @@ class Coordinator:
         self._last_recv_ns = np.zeros(0, dtype=np.int64)
         self._clock_stats: dict[int, ClockStats] = {}
         self._ping_seq = 0
-        self._last_ping_ns = 0
         self._pending_pings: dict[tuple[int, int], int] = {}
         # trial
         self._routing: Routing | None = None
@@ -660,26 +659,32 @@ class Coordinator:
         self.counts["views_sent"] += len(self._present)
 
     def _periodic(self, now: int) -> None:
+        # Per-participant traffic (clock pings every ping interval, admission re-sends every
+        # second) is spread over the ticks by participant id, so no tick carries all of it.
+        k = self.tick
+        ping_ticks = max(1, int(round(self.ping_ns / 1e9 * self.tick_hz)))
+        adm_ticks = max(1, int(round(self.tick_hz)))
         if self._control_dirty or now - self._last_control_ns >= 1_000_000_000:
             with self._lock:
                 ev = self._control.model_copy(update={"server_time_ns": now, "present": sorted(self._present)})
                 self._control_dirty = False
             self._control_pub.put(encode(ev))
             self._last_control_ns = now
-            for pid, adm in list(self._admission.items()):
-                if pid in self._present:
+        for pid in self._present:
+            if pid % adm_ticks == k % adm_ticks:
+                adm = self._admission.get(pid)
+                if adm is not None:
                     self._z.put(keys.status(self.session_id, pid),
                                 encode(adm.model_copy(update={"server_time_ns": now})))
-        if now - self._last_ping_ns >= self.ping_ns:
-            self._last_ping_ns = now
-            self._ping_seq += 1
-            for pid in self._present:
+            if pid % ping_ticks == k % ping_ticks:
+                self._ping_seq += 1
                 t0 = self.now_ns()
                 self._pending_pings[(pid, self._ping_seq)] = t0
                 self._z.put(keys.clock_ping(self.session_id, pid),
                             encode(ClockPing(participant=pid, seq=self._ping_seq, server_time_ns=t0)))
-            stale = [kk for kk in self._pending_pings if kk[1] < self._ping_seq - 20]
-            for kk in stale:
+        if k % adm_ticks == 0 and self._pending_pings:
+            old = now - 10_000_000_000
+            for kk in [kk for kk, t0 in self._pending_pings.items() if t0 < old]:
                 del self._pending_pings[kk]
         for qid in self.open_questions():
             d = self._questions[qid]
