@@ -70,12 +70,14 @@ class CouplingEstimate:
     method: str = ("least squares of windowed phase increments on sum_j G_ij sin(theta_j - theta_i) "
                    "with per-participant intercepts (stand-in for calabrese2021spontaneous)")
     notes: list[str] = field(default_factory=list)
+    lag_s: float = 0.0  # perception lag the fit assumed (s)
+    residual_ms: float = float("nan")  # mean squared residual of the increments (rad^2)
 
     def to_dict(self) -> dict:
         return asdict(self)
 
 
-def _design(seg: CouplingSegment, L: int) -> tuple[np.ndarray, np.ndarray, list[str]]:
+def _design(seg: CouplingSegment, L: int, lag: int = 0) -> tuple[np.ndarray, np.ndarray, list[str]]:
     th = np.unwrap(np.asarray(seg.theta, dtype=float), axis=0)
     T, n = th.shape
     G = np.asarray(seg.gains, dtype=float)
@@ -83,12 +85,16 @@ def _design(seg: CouplingSegment, L: int) -> tuple[np.ndarray, np.ndarray, list[
         raise ValueError(f"segment {seg.label!r}: gains {G.shape} do not match {n} nodes")
     if not np.all(np.isfinite(th)):
         raise ValueError(f"segment {seg.label!r}: non-finite phases")
-    n_win = (T - 1) // L
+    lag = int(lag)
+    if lag < 0:
+        raise ValueError(f"coupling lag must be >= 0 samples, got {lag}")
+    cur, past = th[lag:], th[:T - lag]  # human i at t, what it sees of j at t - lag
+    n_win = (cur.shape[0] - 1) // L
     if n_win < 1:
         return np.zeros((0,)), np.zeros((0,)), []
-    s, c = np.sin(th), np.cos(th)
-    # coupling_i(t) = cos(th_i) (G s)_i - sin(th_i) (G c)_i
-    coup = c * (s @ G.T) - s * (c @ G.T)  # (T, n)
+    th = cur
+    # coupling_i(t) = sum_j G_ij sin(past_j - cur_i) = cos(cur_i) (G sin past)_i - sin(cur_i) (G cos past)_i
+    coup = np.cos(cur) * (np.sin(past) @ G.T) - np.sin(cur) * (np.cos(past) @ G.T)  # (T - lag, n)
     starts = np.arange(n_win) * L
     cs = np.concatenate([np.zeros((1, n)), np.cumsum(coup, axis=0)], axis=0)
     integ = (cs[starts + L] - cs[starts]) * seg.dt  # (n_win, n)
@@ -105,11 +111,11 @@ def _robust_var(r: np.ndarray) -> float:
 
 
 def _residuals(segments: Sequence[CouplingSegment], window_s: float, c: float,
-               omega: dict[str, float]) -> np.ndarray:
+               omega: dict[str, float], lag_s: float = 0.0) -> np.ndarray:
     out = []
     for seg in segments:
         L = max(1, int(round(window_s / seg.dt)))
-        y, x, ids = _design(seg, L)
+        y, x, ids = _design(seg, L, int(round(lag_s / seg.dt)))
         if not ids or y.size == 0:
             continue
         pred = np.array([omega[i] for i in ids])[None, :] * (L * seg.dt) + c * x
@@ -118,13 +124,14 @@ def _residuals(segments: Sequence[CouplingSegment], window_s: float, c: float,
 
 
 def estimate_jitter(segments: Sequence[CouplingSegment], c: float, omega: dict[str, float],
-                    sim_dt: float = 0.01, windows_s: tuple[float, float] = (1.0, 4.0)) -> float:
+                    sim_dt: float = 0.01, windows_s: tuple[float, float] = (1.0, 4.0),
+                    lag_s: float = 0.0) -> float:
     """Per-step Gaussian frequency jitter sigma (rad/s at steps of ``sim_dt``), see the module doc."""
     d1, d2 = float(windows_s[0]), float(windows_s[1])
     if not d2 > d1 > 0:
         raise ValueError(f"jitter windows must satisfy 0 < D1 < D2, got {windows_s}")
-    v1 = _robust_var(_residuals(segments, d1, c, omega))
-    v2 = _robust_var(_residuals(segments, d2, c, omega))
+    v1 = _robust_var(_residuals(segments, d1, c, omega, lag_s))
+    v2 = _robust_var(_residuals(segments, d2, c, omega, lag_s))
     if not (np.isfinite(v1) and np.isfinite(v2)):
         return float("nan")
     return float(np.sqrt(max(v2 - v1, 0.0) / ((d2 - d1) * sim_dt)))
@@ -132,14 +139,19 @@ def estimate_jitter(segments: Sequence[CouplingSegment], c: float, omega: dict[s
 
 def estimate_coupling(segments: Sequence[CouplingSegment], window_s: float = 0.5,
                       sim_dt: float = 0.01,
-                      jitter_windows_s: tuple[float, float] = (1.0, 4.0)) -> CouplingEstimate:
-    """Fit c and one omega_i per participant to all ``segments`` (see the module docstring)."""
+                      jitter_windows_s: tuple[float, float] = (1.0, 4.0),
+                      lag_s: float = 0.0) -> CouplingEstimate:
+    """Fit c and one omega_i per participant to all ``segments`` (see the module docstring).
+
+    ``lag_s``: the humans are modelled as seeing the others ``lag_s`` seconds late
+    (sin(theta_j(t - lag) - theta_i(t))); see :func:`estimate_coupling_and_lag`.
+    """
     if not segments:
         raise ValueError("estimate_coupling needs at least one segment")
     rows_y, rows_x, rows_id, Ls = [], [], [], []
     for seg in segments:
         L = max(1, int(round(window_s / seg.dt)))
-        y, x, ids = _design(seg, L)
+        y, x, ids = _design(seg, L, int(round(lag_s / seg.dt)))
         if not ids or y.size == 0:
             continue
         n_win = y.shape[0]
@@ -178,7 +190,7 @@ def estimate_coupling(segments: Sequence[CouplingSegment], window_s: float = 0.5
     omega = {name: float(beta[col[name]]) for name in names}
     c_hat = float(beta[-1]) if identifiable else 0.0
     try:
-        jitter = estimate_jitter(segments, c_hat, omega, sim_dt, jitter_windows_s)
+        jitter = estimate_jitter(segments, c_hat, omega, sim_dt, jitter_windows_s, lag_s)
     except ValueError as exc:
         jitter = float("nan")
         notes.append(f"jitter not estimated: {exc}")
@@ -188,10 +200,28 @@ def estimate_coupling(segments: Sequence[CouplingSegment], window_s: float = 0.5
                             omega=omega,
                             jitter_std=jitter, sim_dt=sim_dt, window_s=float(window_s),
                             n_windows=int(y.size), r_squared=r2, identifiable=identifiable,
-                            notes=notes)
+                            notes=notes, lag_s=float(lag_s), residual_ms=float(resid @ resid) / y.size)
 
 
-__all__ = ["CouplingSegment", "CouplingEstimate", "estimate_coupling", "estimate_jitter"]
+def estimate_coupling_and_lag(segments: Sequence[CouplingSegment], lags_s: Sequence[float],
+                              **kwargs) -> tuple[CouplingEstimate, dict[float, tuple[float, float]]]:
+    """Fit at every perception lag of ``lags_s`` and keep the one with the smallest mean squared
+    residual (people see the balls with a visuomotor delay; fitting without it biases c low by
+    about cos(omega tau)). Returns (best estimate, {lag: (c, residual mean square)})."""
+    scan: dict[float, tuple[float, float]] = {}
+    best = None
+    for lag in lags_s:
+        est = estimate_coupling(segments, lag_s=float(lag), **kwargs)
+        scan[float(lag)] = (est.c, est.residual_ms)
+        if est.identifiable and (best is None or est.residual_ms < best.residual_ms):
+            best = est
+    if best is None:
+        best = estimate_coupling(segments, lag_s=float(lags_s[0]), **kwargs)
+    return best, scan
+
+
+__all__ = ["CouplingSegment", "CouplingEstimate", "estimate_coupling", "estimate_jitter",
+           "estimate_coupling_and_lag"]
 
 
 def cycle_durations(x: np.ndarray, dt: float) -> np.ndarray:

@@ -12,6 +12,8 @@ on the trial's own network (the same humans, graph, avatar attachments, replaced
   default 1.25, the deployed avatar's "degree" normalization), starting at theta_a = pi/2, omega_a = 0
   as the server's;
 * initial phases: the trial's first recorded phases (humans), pi/2 (avatar);
+* the humans perceive the others ``lag_s`` late (the perception lag of the coupling fit), the
+  avatar perceives current phases (``simulate_group``'s ``delay_steps``);
 * Euler steps of ``sim_dt`` (the CA's training Delta t, 0.01 s) for the trial's duration.
 
 When the policy cannot be loaded the CA is replaced by the naive avatar and a note says so.
@@ -51,20 +53,33 @@ class Replication:
         return self.values[self.metric]
 
 
+_POLICIES: dict[str, object] = {}
+
+
+def _load_policy(name: str):
+    """The policy (cached per name), or the exception that prevented loading it (warned once)."""
+    if name not in _POLICIES:
+        try:
+            from chronos_py.policy.runtime import load_policy
+
+            _POLICIES[name] = load_policy(name)
+        except Exception as exc:  # noqa: BLE001 - no policy runtime / file: said once, go on
+            log.warning("CA policy %r unavailable (%s: %s): CA trials are replicated with the naive "
+                        "avatar instead", name, type(exc).__name__, exc)
+            _POLICIES[name] = exc
+    return _POLICIES[name]
+
+
 def _controller(trial: TrialData, notes: list[str]):
     kind = trial.avatar
     if kind == "ca":
         policy = trial.policy or "ca_dqn.pt"
-        try:
-            from chronos_py.policy.runtime import load_policy
-
-            return load_policy(policy).make_controller(), f"ca ({policy})"
-        except Exception as exc:  # noqa: BLE001 - no policy runtime / file: say so, go on
-            msg = (f"trial {trial.index}: CA policy {policy!r} unavailable ({type(exc).__name__}: "
-                   f"{exc}); replicated with the naive avatar instead")
-            log.warning(msg)
-            notes.append(msg)
-            return NaiveController(), "naive (CA fallback)"
+        pol = _load_policy(policy)
+        if not isinstance(pol, Exception):
+            return pol.make_controller(), f"ca ({policy})"
+        notes.append(f"trial {trial.index}: CA policy {policy!r} unavailable ({type(pol).__name__}: "
+                     f"{pol}); replicated with the naive avatar instead")
+        return NaiveController(), "naive (CA fallback)"
     if kind == "naive":
         coef = trial.config.get("naive_coefficient")
         return NaiveController(memory=coef), "naive"
@@ -93,7 +108,8 @@ def coupling_gains(trial: TrialData, c: float, normalization: str = "none",
 
 def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_std: float,
                     rng: np.random.Generator, n_replications: int = 5, sim_dt: float = 0.01,
-                    normalization: str = "none", window_s: float = DEFAULT_WINDOW_S) -> Replication:
+                    normalization: str = "none", window_s: float = DEFAULT_WINDOW_S,
+                    lag_s: float = 0.0) -> Replication:
     """Simulate ``n_replications`` groups reproducing ``trial`` (see the module docstring)."""
     notes: list[str] = []
     missing = [p for p in trial.humans if p not in omega]
@@ -117,8 +133,10 @@ def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_
     observes = (trial.adjacency[-1] > 0) if trial.has_avatar else None
     if trial.has_avatar and not observes.any():
         observes = None  # pacemaker: simulate_group then lets the controller see all humans
+    delay = int(round(lag_s / sim_dt))
+    delays = np.full(trial.n_humans, delay) if delay > 0 else None
     res = simulate_group(K, theta0, freqs, n_steps, sim_dt, controller=ctrl,
-                         avatar_observes=observes, store=True)
+                         avatar_observes=observes, delay_steps=delays, store=True)
     th = res.theta  # (S, B, n)
     vals: dict[str, list[float]] = {k: [] for k in ("r_net", "r_tot", "rho_net", "rho_tot")}
     for b in range(B):

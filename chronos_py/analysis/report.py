@@ -20,7 +20,8 @@ import numpy as np
 
 from chronos_py.core.kuramoto import coupling_matrix
 
-from .coupling import CouplingSegment, estimate_coupling, jitter_from_cycles
+from .coupling import (CouplingSegment, estimate_coupling, estimate_coupling_and_lag,
+                       jitter_from_cycles)
 from .metrics import (DEFAULT_WINDOW_S, SOURCES, online_means, paper_metric, trial_metrics,
                       trial_phases)
 from .replication import replicate_trial
@@ -37,6 +38,8 @@ AUTO_HILBERT_MIN_S = 15.0
 #: Per-step frequency jitter (rad/s) of the replications when the Solo trials are too short to
 #: measure it (the participant profiles' default ``frequency_jitter_std``).
 DEFAULT_JITTER = 0.3
+#: ``coupling_lag="auto"`` scans perception lags 0 .. MAX_LAG_S (one tick apart), keeps the best fit.
+MAX_LAG_S = 0.3
 
 
 def _clean(x):
@@ -89,7 +92,8 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
                     n_replications: int = 5, seed: int = 0, sim_dt: float = 0.01,
                     coupling_source: str = "auto", coupling_window_s: float = 0.5,
                     jitter_std: float | None = None, replicate: bool = True,
-                    coupling_normalization: str = "none") -> dict:
+                    coupling_normalization: str = "none",
+                    coupling_lag: float | str = "auto") -> dict:
     """All the numbers of one session (one group) as a JSON-able dict."""
     notes = list(session.notes)
     rng = np.random.default_rng(seed)
@@ -119,8 +123,14 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
         # jitter windows: 1 s and 4 s, shrunk to fit short trials (D/8, D/2)
         d = float(np.median([tr.duration_s for tr in session.trials])) if session.trials else 8.0
         jw = (min(1.0, d / 8), min(4.0, d / 2))
-        est = estimate_coupling(segs, window_s=min(coupling_window_s, jw[0]), sim_dt=sim_dt,
-                                jitter_windows_s=jw)
+        kw = dict(window_s=min(coupling_window_s, jw[0]), sim_dt=sim_dt, jitter_windows_s=jw)
+        if coupling_lag == "auto":
+            lags = [round(k * session.dt, 6) for k in range(int(round(MAX_LAG_S / session.dt)) + 1)]
+            est, scan = estimate_coupling_and_lag(segs, lags, **kw)
+            coupling["lag_scan"] = [{"lag_s": k, "c": c_, "residual_ms": r_} for k, (c_, r_) in scan.items()]
+            coupling["c_without_lag"] = scan[lags[0]][0]
+        else:
+            est = estimate_coupling(segs, lag_s=float(coupling_lag), **kw)
         coupling.update(est.to_dict())
     except ValueError as exc:
         coupling["error"] = str(exc)
@@ -151,7 +161,8 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
                 continue
             try:
                 r = replicate_trial(tr, est.c, solo, jit, rng, n_replications, sim_dt,
-                                    normalization=coupling_normalization, window_s=window_s)
+                                    normalization=coupling_normalization, window_s=window_s,
+                                    lag_s=est.lag_s)
             except ValueError as exc:
                 notes.append(f"trial {tr.index} not replicated: {exc}")
                 continue
@@ -317,7 +328,9 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
                      f"calabrese2021spontaneous; see docs/analysis.md): c = {_f(cp.get('c'))} ± "
                      f"{_f(cp.get('c_stderr'))} (R² = {_f(cp.get('r_squared'))}, "
                      f"{cp.get('n_windows')} windows of {cp.get('window_s')} s, normalization "
-                     f"`{cp.get('normalization')}`). Replications: frequency jitter σ = "
+                     f"`{cp.get('normalization')}`, perception lag {_f(cp.get('lag_s'), 3)} s"
+                     + (f"; without a lag c = {_f(cp.get('c_without_lag'))}" if 'c_without_lag' in cp else "")
+                     + f"). Replications: frequency jitter σ = "
                      f"{_f(cp.get('jitter_used'))} rad/s per {cp.get('sim_dt')} s step "
                      f"(from {cp.get('jitter_method')}; {cp.get('solo_cycles')} Solo cycles).")
         else:

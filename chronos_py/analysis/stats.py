@@ -1,7 +1,7 @@
 """Statistics of a session: exact Wilcoxon signed-rank tests, z-tests of questionnaire answers,
 one-way ANOVA with Bonferroni correction.
 
-Pure numpy (scipy only for the normal and F distributions). Every test returns a small frozen
+Pure numpy (scipy.special only for the F distribution). Every test returns a small frozen
 dataclass with the statistic, the p-value and what it was computed from, so the report and the JSON
 carry the same numbers.
 """
@@ -187,7 +187,7 @@ class AnovaResult:
 
 def one_way_anova(*groups: Sequence[float], m_tests: int = 1) -> AnovaResult:
     """F test of equal means across ``groups`` (each a 1-D sample), Bonferroni-corrected for m tests."""
-    from scipy import stats
+    from scipy.special import betainc  # (scipy.stats costs ~2 s to import; this ~0.4 s)
 
     gs = [np.asarray(g, dtype=float) for g in groups]
     if len(gs) < 2 or any(g.size < 1 for g in gs):
@@ -204,7 +204,7 @@ def one_way_anova(*groups: Sequence[float], m_tests: int = 1) -> AnovaResult:
         p = 0.0 if ssb > 0 else 1.0
     else:
         f = (ssb / dfb) / (ssw / dfw)
-        p = float(stats.f.sf(f, dfb, dfw))
+        p = float(betainc(dfw / 2.0, dfb / 2.0, dfw / (dfw + dfb * f)))  # F survival function
     return AnovaResult(float(f), p, min(1.0, p * m_tests), int(m_tests), dfb, dfw,
                        [float(g.mean()) for g in gs], [int(g.size) for g in gs])
 

@@ -56,6 +56,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--coupling-normalization", choices=("none", "degree", "group_size"),
                     default="none", help="how each ball a human sees is weighted in the fitted model "
                     "(none: c per ball, eq. (1); degree: c / balls seen; default none)")
+    ap.add_argument("--coupling-lag", default="auto", metavar="S|auto",
+                    help="perception lag of the fitted model, s, or auto: the best fit over 0-0.3 s "
+                         "(default auto)")
     ap.add_argument("--jitter", type=float, default=None, metavar="SIGMA",
                     help="per-step frequency jitter of the replications, rad/s (default: estimated)")
     ap.add_argument("--no-figures", action="store_true", help="do not draw figures")
@@ -69,6 +72,15 @@ def main(argv: list[str] | None = None) -> int:
         print("chronos-analyze: --rho-window and --sim-dt must be > 0, --replications >= 0",
               file=sys.stderr)
         return 2
+    if args.coupling_lag != "auto":
+        try:
+            args.coupling_lag = float(args.coupling_lag)
+            if args.coupling_lag < 0:
+                raise ValueError
+        except ValueError:
+            print(f"chronos-analyze: --coupling-lag must be 'auto' or seconds >= 0, got "
+                  f"{args.coupling_lag!r}", file=sys.stderr)
+            return 2
     try:
         paths = _sessions(args.sessions)
     except FileNotFoundError as exc:
@@ -91,7 +103,8 @@ def main(argv: list[str] | None = None) -> int:
         groups.append(analyse_session(
             session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,
             sim_dt=args.sim_dt, coupling_source=args.coupling_source, jitter_std=args.jitter,
-            replicate=args.replications > 0, coupling_normalization=args.coupling_normalization))
+            replicate=args.replications > 0, coupling_normalization=args.coupling_normalization,
+            coupling_lag=args.coupling_lag))
     result = {"groups": groups}
     if args.out:
         out = Path(args.out)

@@ -85,3 +85,24 @@ def test_solo_only_is_not_identifiable_and_bad_input_is_named():
         estimate_coupling([bad])
     with pytest.raises(ValueError):
         estimate_coupling([])
+
+
+def test_perception_lag_is_found_and_removes_the_bias():
+    from chronos_py.analysis.coupling import estimate_coupling_and_lag
+
+    rng = np.random.default_rng(8)
+    n, c_true, delay_s = len(OMEGA), 1.2, 0.15
+    trials = []
+    for A in (solo(n), ring(n)):
+        K = coupling_matrix(A, c_true, "none")
+        res = simulate_group(K, rng.uniform(-np.pi, np.pi, (2, n)),
+                             GaussianFrequencies(np.tile(OMEGA, (2, 1)), 0.5, rng), int(30 / SIM_DT),
+                             SIM_DT, delay_steps=np.full(n, int(round(delay_s / SIM_DT))), store=True,
+                             store_every=EVERY)
+        trials += [(res.theta[:, b, :], coupling_matrix(A, 1.0, "none")) for b in range(2)]
+    segs = _segments(trials)
+    lags = [k * 0.025 for k in range(13)]
+    est, scan = estimate_coupling_and_lag(segs, lags, sim_dt=SIM_DT)
+    assert est.lag_s == pytest.approx(delay_s, abs=0.026)
+    assert est.c == pytest.approx(c_true, rel=0.05)
+    assert scan[0.0][0] < 0.95 * c_true  # ignoring the lag biases c low
