@@ -34,7 +34,7 @@ blocks:
 """
 
 
-def _protocol(tmp_path: Path, loss: str, trial_s: float = 5) -> Path:
+def _protocol(tmp_path: Path, loss: str, trial_s: float = 3.5) -> Path:
     p = tmp_path / f"faults_{loss}.yaml"
     p.write_text(PROTOCOL.format(loss=loss, trial_s=trial_s))
     return p
@@ -109,7 +109,7 @@ def test_server_killed_mid_trial_and_resumed_participants_reconnect_by_themselve
     common = ["--session", "faults", "--listen", ep, "--no-multicast-scouting"]
     procs = []
     try:
-        server, _ = start_server(["--protocol", str(_protocol(tmp_path, "continue", trial_s=4)),
+        server, _ = start_server(["--protocol", str(_protocol(tmp_path, "continue", trial_s=3)),
                                   "--record", str(rec_dir), *common])
         procs.append(server)
         retry = ["--cfg", "connect/retry:{period_init_ms:250,period_max_ms:500,period_increase_factor:2}"]
