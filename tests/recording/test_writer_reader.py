@@ -174,3 +174,26 @@ def test_nan_written_as_null_reads_back_as_nan():
     (m,) = list(r.messages())
     assert isinstance(m.message, Est) and math.isnan(m.message.r) and math.isnan(m.message.theta[1])
     assert not r.decode_errors
+
+
+def test_concurrent_writers_and_the_flush_thread_lose_nothing(tmp_path):
+    import threading
+    path = tmp_path / "conc.mcap"
+    n, k = 2000, 4
+    with Recorder(path, flush_interval_s=0.01, chunk_size=4096) as rec:
+        def run(w):
+            for i in range(n):
+                rec.write(f"/w{w % 2}", Sample(pid=w, seq=i, x=0.0))
+        threads = [threading.Thread(target=run, args=(w,)) for w in range(k)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    assert rec.flushes > 0 and not rec.errors
+    r = RecordingReader(path, models=[Sample])
+    assert r.message_counts == {"/w0": 2 * n, "/w1": 2 * n}
+    per = {}
+    for m in r.messages():
+        per.setdefault(m.message.pid, []).append(m.message.seq)
+        assert m.sequence < 2 * n
+    assert all(v == list(range(n)) for v in per.values())  # each writer's order kept
