@@ -12,6 +12,9 @@ Model (per human i, per window of L samples starting at sample t)::
 with ``G = coupling_matrix(A, 1, normalization)`` (the per-edge gain for c = 1, so c is on the same
 scale as the simulation's) and the phases unwrapped in time. Increments over windows, rather than
 sample-to-sample velocities, average out the phase-estimation noise; the windows do not overlap.
+With a perception lag tau (people see the balls late), the neighbours' phases enter at
+t - tau: sin(theta_j(s - tau) - theta_i(s)); :func:`estimate_coupling_and_lag` scans tau and keeps
+the best fit (ignoring a real lag biases c low by about cos(omega tau)).
 Solo trials (no edges) contribute only to the intercepts, which is what makes c identifiable when
 the group locks (the coupling term is then nearly constant per participant and would otherwise be
 confounded with omega_i). The avatar's phase enters as a neighbour j, but the avatar is not fitted.
