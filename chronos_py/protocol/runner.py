@@ -10,8 +10,8 @@ commands (:class:`ApplyTrial`, :class:`SetState`, :class:`Ask`, :class:`Record`)
 network. :func:`run_protocol` polls the coordinator every ``poll_s``, feeds the machine and
 executes its commands. Per trial::
 
-    waiting (until all expected participants are present; wait_timeout_s) -> countdown
-    -> trial -> questionnaire (if the condition asks; until all answered or timeout) -> rest -> …
+    waiting (until all expected participants are present; wait_timeout_s) -> setup (the
+    coordinator applies graph and avatar) -> countdown -> trial -> questionnaire (if the condition asks; until all answered or timeout) -> rest -> …
 
 After the last trial the state is ``end``, a ``finished`` session event is recorded and the loop
 returns. A stop request (SIGINT/SIGTERM via :func:`chronos_py.protocol.signals.stop_on_signals`)
@@ -245,6 +245,7 @@ class SessionMachine:
         self.questions: dict[int, _Question] = {}
         self.wait_since_ns: int | None = None
         self._waiting_announced = False
+        self._note: str | None = None
         self.stop_reason: str | None = None
         self.done = False
         self.late_answers = 0
@@ -388,9 +389,15 @@ class SessionMachine:
                                 f"{timeout:g} s (timing.wait_timeout_s)", out)
 
     def _start_countdown(self, now, present, out) -> None:
+        """Apply the trial's set-up; the countdown starts at the next step, so that the time the
+        coordinator takes to apply it (e.g. loading a policy) does not shorten the countdown."""
         t = self.current
-        self.setup, note = self.build_setup(t)
+        self.setup, self._note = self.build_setup(t)
         out.append(ApplyTrial(self.setup))
+        self.state = "setup"
+
+    def _on_setup(self, obs, now, present, out) -> None:
+        t, note = self.current, self._note
         cd = self.spec.timing.countdown_s
         self.deadline_ns = now + int(round(cd * 1e9))
         self.missing = set()
@@ -567,7 +574,7 @@ class SessionMachine:
         self._next(now, present, out)
 
     def _abort_session(self, now, present, reason: str, out) -> None:
-        if self.state in ("countdown", "trial") and self.current is not None:
+        if self.state in ("setup", "countdown", "trial") and self.current is not None:
             out.append(self._trial_event("aborted", now, started_ns=self.started_ns, stopped_ns=now,
                                          present=sorted(present), reason=reason))
             self.summary.outcomes.append(TrialOutcome(self.current.index, self.current.condition,
