@@ -401,6 +401,7 @@ class SessionMachine:
         cd = self.spec.timing.countdown_s
         self.deadline_ns = now + int(round(cd * 1e9))
         self.missing = set()
+        self.started_ns = None
         self.state = "countdown"
         out.append(SetState("countdown", t.index, self.deadline_ns, "Get ready",
                             condition=self.setup.label, n_trials=self.n_trials))
