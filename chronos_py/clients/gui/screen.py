@@ -32,6 +32,7 @@ COLORS = {
     "text": (30, 30, 30),
     "muted": (110, 110, 110),
     "track": (200, 200, 196),
+    "countdown": (222, 222, 216),
     "own": (30, 100, 230),        # the participant's own ball: blue
     "other": (245, 140, 20),      # the view's balls: orange
     "connected": (60, 180, 75),
@@ -261,19 +262,17 @@ class Renderer:
                 self._big("Please rest your hand during this trial.", 0.38, 0.07)
                 self._footer("Keep your hand still; the next trial will tell you when to move.")
             else:
-                self._tracks_and_balls(n_orange, snap.balls, own_x)
                 if sc == "countdown":
+                    # A large light count behind the rows: readable around the balls, hiding none.
                     secs = math.ceil(snap.remaining_s) if snap.remaining_s is not None else None
-                    img = self.font(max(40, lay.height // 5)).render(str(secs) if secs else "Get ready",
-                                                                    True, COLORS["text"])
-                    panel = img.get_rect().inflate(lay.height // 10, lay.height // 30)
-                    panel.center = (lay.width // 2, (lay.bar_h + lay.height - lay.footer_h) // 2)
-                    pygame.draw.rect(self.surface, COLORS["background"], panel, border_radius=12)
-                    pygame.draw.rect(self.surface, COLORS["track"], panel, 2, border_radius=12)
-                    self.surface.blit(img, img.get_rect(center=panel.center))
+                    play_h = lay.height - lay.bar_h - lay.footer_h
+                    img = self.font(max(60, int(play_h * 1.0))).render(str(secs) if secs else "Get ready",
+                                                                      True, COLORS["countdown"])
+                    self.surface.blit(img, img.get_rect(center=(lay.width // 2, lay.bar_h + play_h // 2 + play_h // 20)))
                     self._footer("Get ready to move your hand left and right.")
                 else:
                     self._footer("Move smoothly left and right, in time with the others.")
+                self._tracks_and_balls(n_orange, snap.balls, own_x)
             if snap.admission == "late_join":
                 self._footer("Late join: you play from the next trial.", COLORS["lost"])
         elif sc == "rest":
