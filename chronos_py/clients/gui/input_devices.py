@@ -217,7 +217,8 @@ def read_input_file(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         except ValueError as err:
             raise InputDeviceUnavailable(f"input file {path}, line {lineno}: {err}") from None
         if not math.isfinite(x) or abs(x) > X_LIMIT:
-            raise InputDeviceUnavailable(f"input file {path}, line {lineno}: x={parts[1]} outside [-{X_LIMIT}, {X_LIMIT}]")
+            raise InputDeviceUnavailable(
+                f"input file {path}, line {lineno}: x={parts[1]} outside [-{X_LIMIT}, {X_LIMIT}]")
         if ts and t <= ts[-1]:
             raise InputDeviceUnavailable(f"input file {path}, line {lineno}: time_ns {t} not after {ts[-1]}")
         ts.append(t)

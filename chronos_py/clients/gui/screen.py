@@ -268,7 +268,8 @@ class Renderer:
                     play_h = lay.height - lay.bar_h - lay.footer_h
                     img = self.font(max(60, int(play_h * 1.0))).render(str(secs) if secs else "Get ready",
                                                                       True, COLORS["countdown"])
-                    self.surface.blit(img, img.get_rect(center=(lay.width // 2, lay.bar_h + play_h // 2 + play_h // 20)))
+                    centre = (lay.width // 2, lay.bar_h + play_h // 2 + play_h // 20)
+                    self.surface.blit(img, img.get_rect(center=centre))
                     self._footer("Get ready to move your hand left and right.")
                 else:
                     self._footer("Move smoothly left and right, in time with the others.")
@@ -351,7 +352,8 @@ class Renderer:
             elif answer.accepted:
                 status, color = "Thank you — your answer was received.", COLORS["connected"]
             else:
-                status, color = f"Answer not accepted ({answer.reason or 'no reason given'}): please choose again.", COLORS["lost"]
+                why = answer.reason or "no reason given"
+                status, color = f"Answer not accepted ({why}): please choose again.", COLORS["lost"]
         self._text(status, max(16, lay.footer_h // 2 - 4), color,
                    center=(lay.width // 2, lay.height - lay.footer_h // 2 + 8))
         return targets
