@@ -191,6 +191,10 @@ def replay_recording(path: str | Path, rec) -> ReplayStats:
             s["th"].append(d["theta"][j])
             own_x[(int(d["tick"]), int(p))] = d["x"][j]
     log_styles(rec, sorted(per))
+    try:
+        rec.send_blueprint(E.blueprint(per))
+    except Exception:  # noqa: BLE001 - a layout is a nicety; the data matter
+        pass
     for p, s in sorted(per.items()):
         send.scalars(E.participant_position(p), s["tick"], s["t"], s["x"])
         send.scalars(E.participant_phase(p), s["tick"], s["t"], s["th"])

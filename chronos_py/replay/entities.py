@@ -87,3 +87,28 @@ def describe_answer(d: dict) -> str:
     chance = d.get("chance_level")
     ch = f", chance {chance:.2f}" if isinstance(chance, (int, float)) else ""
     return f"p{d.get('participant')} trial {d.get('trial_index')}: {c} ({verdict}{ch})"
+
+
+def blueprint(pids):
+    """A default viewer layout: time series on the left, what each participant saw and the
+    event log on the right."""
+    import rerun.blueprint as rrb
+
+    pids = sorted(pids)
+    views = [rrb.Spatial2DView(origin=view(p), name=f"p{p} saw",
+                               visual_bounds=rrb.VisualBounds2D(x_range=[-5.5, 5.5], y_range=[-7, 1]))
+             for p in pids]
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Vertical(
+            rrb.TimeSeriesView(name="positions", contents=["participants/*/position", AVATAR_POSITION]),
+            rrb.TimeSeriesView(name="phases (rad)", contents=["participants/*/phase", AVATAR_PHASE]),
+            rrb.TimeSeriesView(name="order parameters", contents=["order/**"]),
+            rrb.TimeSeriesView(name="avatar ω_a (rad/s)", contents=[AVATAR_OMEGA]),
+        ),
+        rrb.Vertical(
+            rrb.Grid(*views) if views else rrb.Spatial2DView(origin="views"),
+            rrb.TextLogView(name="events", origin=EVENTS),
+            row_shares=[3, 1],
+        ),
+        column_shares=[3, 2],
+    ), collapse_panels=False)

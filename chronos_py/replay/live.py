@@ -129,6 +129,7 @@ class LiveRerunSink:
             self._pids.update(pids)
             log_styles(self.rec, new or pids)
             self._styled = True
+            self.rec.send_blueprint(E.blueprint(self._pids))  # a view per participant seen so far
         trial = self._trial_of(d)
         self._current_trial = trial
         self._time(d["server_time_ns"], d.get("tick"), trial)

@@ -63,6 +63,7 @@ def test_replay_file_entities_and_rows(simulated_recording, tmp_path, counts, ca
     assert "12 trials" in capsys.readouterr().out
     rows, timelines = _read(out)
     _check(rows, timelines, counts)
+    assert RrdReader(str(out)).blueprints()  # the default layout travels with the file
 
 
 def test_live_sink_logs_the_same_entities(short_recording, tmp_path):
