@@ -103,8 +103,30 @@ def reference_avatar(path: str | Path) -> Avatar:
         raise ValueError(f"reference weights {p.name}: cannot read l1..l3 weight/bias: {exc}") from None
     if layers[0][0].shape[1] != 3 or layers[-1][0].shape[0] != 11:
         raise ValueError(f"reference weights {p.name}: need 3 inputs and 11 outputs")
-    q = mlp_q_function(layers)
+    q = _torch_mlp(layers)
     return Avatar("authors' weights", lambda: CAController(q), "yardstick (not shipped)", "ca")
+
+
+def _torch_mlp(layers):
+    """The ReLU MLP in float32 torch on one thread (numpy's threaded BLAS is ~10x slower on a
+    loaded 2-core machine for (B, 128) layers); falls back to the numpy MLP without torch."""
+    try:
+        import torch
+    except ImportError:
+        return mlp_q_function(layers)
+    torch.set_num_threads(1)
+    Ws = [(torch.tensor(W, dtype=torch.float32), torch.tensor(b, dtype=torch.float32)) for W, b in layers]
+
+    def q(xi):
+        with torch.no_grad():
+            h = torch.from_numpy(np.ascontiguousarray(xi, dtype=np.float32))
+            for k, (W, b) in enumerate(Ws):
+                h = torch.addmm(b, h, W.T)
+                if k < len(Ws) - 1:
+                    h = torch.relu_(h)
+            return h.numpy()
+
+    return q
 
 
 def policy_avatar(name: str | Path) -> Avatar:

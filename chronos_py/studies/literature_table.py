@@ -19,7 +19,7 @@ from chronos_py.profiles import LITERATURE_GROUPS, load_profile
 
 from . import common
 from .common import fmt_pct, md_table, pct
-from .runner import best_fixed, ca_conditions, fixed_condition, fixed_rho, run_group
+from .runner import best_fixed, ca_conditions, fixed_condition, fixed_rho, rho_of, run_group
 
 NAME = "literature-table"
 # Table 1 of the paper: % increase with the CA.
@@ -40,9 +40,10 @@ METRICS = ("r_net", "r_tot", "rho_net", "rho_tot")
 
 def sizes(quick: bool) -> dict:
     if quick:
-        return dict(T=8.0, reps=2, omegas=np.arange(2.0, 8.01, 1.5), window_s=2.0, store_every=10)
+        return dict(T=8.0, reps=2, omegas=np.arange(2.0, 8.01, 1.5), window_s=2.0, store_every=10,
+                    windows=(1.0, 2.0))
     return dict(T=300.0, reps=5, omegas=np.round(np.arange(1.0, 10.001, 0.1), 3), window_s=None,
-                store_every=10)
+                store_every=10, windows=(1.0, 2.0, 5.0, 10.0, 20.0, 50.0))
 
 
 def add_parser(sub) -> None:
@@ -98,8 +99,20 @@ def run_study(out, avatars, quick=False, seed=20240613, window_s=common.DEFAULT_
         bf.update(rho_net=float(rn.mean()), rho_tot=float(rt.mean()), omega=w)
         res["best fixed"] = bf
         sweep = run.conditions["fixed"].r_net.mean(axis=1)
+        # sensitivity of the rho gains to the window T_w (same stored phases)
+        series = {"none": (run.baseline.theta[:, 0], False), "best fixed": (run.conditions["fixed"].theta[:, i], True)}
+        series.update({lab: (run.conditions[lab].theta[:, 0], True) for lab in [a.label for a in avatars] + ["naive"]})
+        sens = {}
+        for tw in sz["windows"]:
+            rb = rho_of(series["none"][0], run.store_dt, tw, False)
+            sens[tw] = {"none": {"rho_net": rb[0], "rho_tot": rb[1]}}
+            for lab, (th, av) in series.items():
+                if lab != "none":
+                    rr = rho_of(th, run.store_dt, tw, av)
+                    sens[tw][lab] = {"rho_net": rr[0], "rho_tot": rr[1], "pct_rho_net": pct(rr[0], rb[0]),
+                                     "pct_rho_tot": pct(rr[1], rb[1])}
         results[g] = {"conditions": res, "best_fixed_omega": w,
-                      "sweep": {"omega": sz["omegas"], "r_net": sweep},
+                      "sweep": {"omega": sz["omegas"], "r_net": sweep}, "rho_window_sensitivity": sens,
                       "jitter_std": prof.frequency_jitter_std if jitter_std is None else jitter_std}
         for label, m in res.items():
             row = {"group": g, "condition": label, **{k: m.get(k) for k in METRICS},
@@ -151,6 +164,14 @@ def _summary(results, ca_labels, settings) -> str:
                         + [fmt_pct(pct(c[lab][k], base[k])) for lab in ca_labels[1:]]
                         + [fmt_pct(pct(c["naive"][k], base[k])), fmt_pct(pct(c["best fixed"][k], base[k]))])
         lines += [md_table(hdr, body), ""]
+        sens = r["rho_window_sensitivity"]
+        lines += [f"Sensitivity of the ρ gains to T_w ({primary}; paper: ρ_net {fmt_pct(PAPER_TABLE1[g]['rho_net'])}, "
+                  f"ρ_tot {fmt_pct(PAPER_TABLE1[g]['rho_tot'])}):", "",
+                  md_table(["T_w (s)", "⟨ρ_net⟩ none", f"⟨ρ_net⟩ {primary}", "% ρ_net", "% ρ_tot",
+                            "% ρ_net naive", "% ρ_net best fixed"],
+                           [[f"{tw:g}", s["none"]["rho_net"], s[primary]["rho_net"], fmt_pct(s[primary]["pct_rho_net"]),
+                             fmt_pct(s[primary]["pct_rho_tot"]), fmt_pct(s["naive"]["pct_rho_net"]),
+                             fmt_pct(s["best fixed"]["pct_rho_net"])] for tw, s in sens.items()]), ""]
         y = ISSUE_R_NET[g]
         hdr2 = ["⟨r_net⟩", "none"] + ca_labels + ["naive", "best fixed"]
         lines += [md_table(hdr2, [["ours"] + [base["r_net"]] + [c[lab]["r_net"] for lab in ca_labels]

@@ -155,7 +155,8 @@ class _Progress:
 def _figure(out, cs, ds, maps) -> None:
     plt = common.figure()
     keys = list(maps)
-    fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys) + 0.6, 3.3), squeeze=False)
+    fig, axes = plt.subplots(1, len(keys), figsize=(3.6 * len(keys) + 0.8, 3.3), squeeze=False,
+                             layout="constrained")
     ext = [cs[0], cs[-1], ds[0], ds[-1]]
     for ax, k in zip(axes[0], keys):
         m = maps[k].mean(axis=2)

@@ -104,6 +104,8 @@ def run_group(profile: Profile, conditions: list[Condition], reps: int, T: float
     finally:
         bar.close()
     base = ConditionResult("none", "none", res0.mean_r_net[None], res0.mean_r_tot[None])
+    if store:
+        base.theta = res0.theta[:, None]  # (S, 1, reps, n)
     if store and window_s:
         base.rho_net = _rho(res0.theta, dt * se, window_s, None)[None]
         base.rho_tot = base.rho_net.copy()
@@ -164,6 +166,14 @@ def fixed_rho(run: GroupRun, label: str, index: int, window_s: float) -> tuple[n
     th = cr.theta[:, index]  # (S, reps, n + 1)
     mask_h = np.r_[np.ones(th.shape[-1] - 1, bool), False]
     return (_rho(th, run.store_dt, window_s, mask_h), _rho(th, run.store_dt, window_s, None))
+
+
+def rho_of(theta: np.ndarray, store_dt: float, window_s: float, has_avatar: bool) -> tuple[float, float]:
+    """Mean over repetitions of <rho_net>, <rho_tot> for stored phases (S, reps, n)."""
+    mask = np.r_[np.ones(theta.shape[-1] - 1, bool), False] if has_avatar else None
+    rn = _rho(theta, store_dt, window_s, mask)
+    rt = _rho(theta, store_dt, window_s, None) if has_avatar else rn
+    return float(rn.mean()), float(rt.mean())
 
 
 def mean_std(x: np.ndarray) -> tuple[float, float]:
