@@ -7,8 +7,9 @@ theta(0) = pi/2, T = 100 s, dt = 0.01 s, 15 simulations per pixel; without avata
 connected to all (bidirectional, omega_a(0) = 0, theta_a(0) = pi/2). The paper does not give its
 coupling normalization nor its axes' ranges: here every edge (the avatar's included) carries the
 gain c (normalization ``none``, eq. (1), as in the CA's training with c = 1.25), c and d on
-evenly spaced grids (default 0.1 .. 2.0 rad/s, 20 x 20). Simulation j of a pixel uses the same
-frequencies with and without the avatar. All pixels x repetitions run in one batch.
+evenly spaced grids (default c = 0.05 .. 1.0, d = 0.1 .. 2.0 rad/s, 20 x 20). Simulation j
+of a pixel uses the same frequencies with and without the avatar. All pixels x repetitions run
+in one batch.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def _range(text: str) -> tuple[float, float]:
 def add_parser(sub) -> None:
     p = sub.add_parser(NAME, help="Fig. robustness: <r_net> over coupling x frequency spread")
     common.add_common_arguments(p)
-    p.add_argument("--c-range", default="0.1:2.0", help="coupling grid LOW:HIGH (rad/s)")
+    p.add_argument("--c-range", default="0.05:1.0", help="coupling grid LOW:HIGH (rad/s)")
     p.add_argument("--spread-range", default="0.1:2.0", help="delta_omega grid LOW:HIGH (rad/s)")
     p.add_argument("--grid", type=int, default=None, help="pixels per axis (default 20; quick 4)")
     p.set_defaults(run=run)
@@ -64,7 +65,7 @@ def run(args) -> int:
     return 0
 
 
-def run_study(out, avatars, quick=False, seed=20240613, c_range=(0.1, 2.0), d_range=(0.1, 2.0),
+def run_study(out, avatars, quick=False, seed=20240613, c_range=(0.05, 1.0), d_range=(0.1, 2.0),
               grid=None, progress=True) -> common.StudyOutput:
     t0 = time.perf_counter()
     out = common.out_dir(out)
