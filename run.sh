@@ -18,9 +18,14 @@ setup() {
     want=$(sha256sum pyproject.toml | cut -d' ' -f1)
     have=$(cat "$VENV/.install-stamp" 2>/dev/null || true)
     if [ "$want" != "$have" ]; then
-        "$PY" -m pip install --quiet --upgrade pip
+        echo "run.sh: installing chronos-py and its dependencies into $VENV (log: $VENV/install.log)" >&2
         # torch is pinned in pyproject (2.13.0); on this kind of machine pip takes the CPU wheel from disk.
-        "$PY" -m pip install --quiet -e ".[all]"
+        if ! { "$PY" -m pip install --upgrade pip && "$PY" -m pip install -e ".[all]"; } \
+                > "$VENV/install.log" 2>&1; then
+            tail -n 40 "$VENV/install.log" >&2
+            echo "run.sh: installation failed (full log: $VENV/install.log)" >&2
+            exit 1
+        fi
         echo "$want" > "$VENV/.install-stamp"
     fi
 }

@@ -31,4 +31,6 @@ def find(kind: Kind, name: str | Path) -> Path:
     if candidate.exists():
         return candidate
     available = sorted(f.name for f in data_dir(kind).iterdir() if f.is_file())
-    raise FileNotFoundError(f"{kind[:-1]} file {str(name)!r} not found (bundled: {', '.join(available) or 'none'})")
+    singular = {"participants": "participant profile", "policies": "policy", "protocols": "protocol"}[kind]
+    raise FileNotFoundError(f"{singular} file {str(name)!r} not found "
+                            f"(bundled: {', '.join(a for a in available if not a.startswith('.')) or 'none'})")
