@@ -45,6 +45,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=None,
                    help="frame rate of the drawing (default: the display's refresh rate); "
                         "the 40 Hz publishing does not depend on it")
+    p.add_argument("--align-lead-ms", type=float, default=3.0, metavar="MS",
+                   help="publish this long before the server's tick, phase-locked to the views' arrival "
+                        "(cuts the wait for the tick from 0-25 ms to about this; default 3)")
+    p.add_argument("--no-align", action="store_true", help="free-running 40 Hz, not locked to the server's tick")
     p.add_argument("--save-input", default=None, metavar="FILE",
                    help="also write the published positions to FILE (a file usable with --input file:FILE)")
     p.add_argument("--screenshots", default=None, metavar="DIR",
@@ -128,6 +132,7 @@ def main(argv: list[str] | None = None) -> int:
                          fullscreen=args.fullscreen, fps=args.fps,
                          exit_after_end_s=None if args.stay else max(0.0, args.linger), max_seconds=args.max_seconds,
                          screenshot_dir=args.screenshots, save_input=args.save_input,
+                         align_lead_ms=None if args.no_align else args.align_lead_ms,
                          log=lambda m: print(m, flush=True))
     try:
         with app:

@@ -76,3 +76,38 @@ def test_send_errors_are_counted_and_publishing_goes_on():
     assert pub.seq == pub.sent and sorted(set(calls)) == list(range(pub.seq + (len(calls) % 2 == 0)))
     with pytest.raises(ValueError):
         FixedRatePublisher(lambda t: 0.0, send, rate_hz=0)
+
+
+def test_grid_phase_locks_onto_the_server_tick():
+    """With ``align`` (the client's PLL on view arrivals), samples go out ``lead`` before the tick."""
+    from chronos_py.clients.synth import VIEW_DELAY_NS, align_correction
+
+    period, lead = 25_000_000, 3_000_000
+    v0 = time.monotonic_ns() + 11_000_000  # the "server's" tick grid, some arbitrary phase
+    last_view = [0]
+    stop = threading.Event()
+
+    def views():  # a view arrives VIEW_DELAY after each tick
+        k = 0
+        while not stop.is_set():
+            t = v0 + k * period + VIEW_DELAY_NS
+            dt = t - time.monotonic_ns()
+            if dt > 0:
+                time.sleep(dt * 1e-9)
+            last_view[0] = t
+            k += 1
+
+    th = threading.Thread(target=views, daemon=True)
+    th.start()
+    got = []
+    align = lambda d: align_correction(d, last_view[0], period, lead) if last_view[0] else 0  # noqa: E731
+    with FixedRatePublisher(lambda t: 0.0, lambda s, t, x: got.append(t), rate_hz=40.0, align=align) as pub:
+        time.sleep(1.5)
+    stop.set()
+    th.join()
+    t = np.array(got[-20:])
+    err = ((t - (v0 - lead)) + period // 2) % period - period // 2  # phase error, ns, wrapped
+    assert np.median(np.abs(err)) < 2_500_000, err
+    rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9)
+    assert rate == pytest.approx(40.0, rel=0.01)
+    assert abs(pub.total_shift_ns) <= period

@@ -198,11 +198,16 @@ def test_a_whole_session_on_screen(tmp_path, shots_dir):
                              exit_after_end_s=None, log=logs.append)
         clicked = None
         rate_window = None
+        phases_ms: list[float] = []
         with app:
             clock = pygame.time.Clock()
             deadline = time.monotonic() + 45
             while time.monotonic() < deadline:
                 snap = app.frame()
+                if snap.screen == "trial":
+                    tick = app.link.tick_phase_ns()
+                    if tick and time.monotonic_ns() - (rate_window or [time.monotonic_ns()])[0] > 2e9:
+                        phases_ms.append(((app.publisher.next_deadline_ns - tick) % 25_000_000) * 1e-6)
                 if snap.screen == "trial" and rate_window is None:
                     rate_window = [time.monotonic_ns(), None]
                 if snap.screen != "trial" and rate_window is not None and rate_window[1] is None:
@@ -272,6 +277,12 @@ def test_a_whole_session_on_screen(tmp_path, shots_dir):
         assert max(connected) - min(connected) + 1 == len(connected)
         assert pub.sent >= len(mine) and app.frames < 0.8 * pub.sent  # drawn slower than published
         assert all(h.device == "file" and h.participant == PID for _, h in mine)
+        # ---- tick alignment: the publishing grid locked 3 ms before the server's tick
+        phases = np.array(phases_ms)
+        assert len(phases) > 20
+        lead = 25.0 - np.median(phases)
+        assert 1.0 < lead < 5.0, np.percentile(phases, [5, 50, 95])
+        assert np.percentile(phases, 90) - np.percentile(phases, 10) < 4.0
         for o in others:
             o.close()
         others.clear()

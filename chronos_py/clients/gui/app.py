@@ -18,6 +18,8 @@ from pathlib import Path
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
 import pygame  # noqa: E402
 
+from chronos_py.clients.synth import VIEW_DELAY_NS, align_correction  # noqa: E402
+
 from .input_devices import InputRecorder, MouseInput  # noqa: E402
 from .link import ParticipantLink  # noqa: E402
 from .publisher import PUBLISH_RATE_HZ, FixedRatePublisher  # noqa: E402
@@ -30,7 +32,8 @@ __all__ = ["ParticipantApp"]
 class ParticipantApp:
     """One participant's window (see the module docstring).
 
-    ``fps=None`` draws at the display's refresh rate (60 when unknown).
+    ``fps=None`` draws at the display's refresh rate (60 when unknown). ``align_lead_ms``: publish
+    that long before the server's tick (phase-locked to the views' arrival); None: free-running.
     ``device`` is an :class:`~chronos_py.clients.gui.input_devices.InputDevice` (a
     :class:`MouseInput` gets the window's track); ``link_factory(model) -> ParticipantLink``.
     ``screenshot_dir``: save ``<screen>.png`` (+ ``<screen>.json``: the snapshot drawn) the first
@@ -42,6 +45,7 @@ class ParticipantApp:
                  fps: float | None = None, rate_hz: float = PUBLISH_RATE_HZ, exit_after_end_s: float | None = 5.0,
                  max_seconds: float | None = None, screenshot_dir: str | Path | None = None,
                  screenshot_delay_s: float = 0.3, save_input: str | Path | None = None,
+                 align_lead_ms: float | None = 3.0,
                  log: Callable[[str], None] = print, clock_ns: Callable[[], int] = time.monotonic_ns):
         self.participant = participant
         self.device = device
@@ -53,6 +57,7 @@ class ParticipantApp:
         self.screenshot_dir = Path(screenshot_dir) if screenshot_dir else None
         self.screenshot_delay_ns = int(screenshot_delay_s * 1e9)
         self._save_input = save_input
+        self.align_lead_ns = None if align_lead_ms is None else int(align_lead_ms * 1e6)
         self.log, self._clock = log, clock_ns
         self.link: ParticipantLink | None = None
         self.publisher: FixedRatePublisher | None = None
@@ -79,7 +84,8 @@ class ParticipantApp:
             self.recorder = InputRecorder(self._save_input)
         self.link = self._link_factory(self.model).start()
         self.publisher = FixedRatePublisher(self._sample, self.link.send_hand, rate_hz=self.rate_hz,
-                                            clock_ns=self._clock).start()
+                                            clock_ns=self._clock,
+                                            align=self._align if self.align_lead_ns is not None else None).start()
         if self.fps is None:
             try:
                 rates = [r for r in pygame.display.get_desktop_refresh_rates() if r > 0]
@@ -117,6 +123,14 @@ class ParticipantApp:
     def layout(self) -> Layout:
         assert self.renderer is not None
         return self.renderer.layout
+
+    def _align(self, deadline_ns: int) -> int:
+        """Shift of the publishing grid towards ``align_lead_ns`` before the server's tick."""
+        tick = self.link.tick_phase_ns() if self.link is not None else 0
+        if not tick:
+            return 0  # no recent view: nothing to lock on
+        return align_correction(deadline_ns, tick + VIEW_DELAY_NS, int(round(1e9 / self.rate_hz)),
+                                self.align_lead_ns, gain=0.1)
 
     def _sample(self, now_ns: int) -> float:
         x = self.device.position(now_ns)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 
 import zenoh
@@ -68,6 +68,9 @@ class ParticipantLink:
         self.answers_sent = 0
         self.connect_attempts = 0
         self.connected_event = threading.Event()
+        #: local monotonic time of the last view's arrival (0: none yet)
+        self.last_view_ns = 0
+        self._offsets: deque[tuple[int, int]] = deque(maxlen=80)  # (arrival, server_time - arrival)
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> ParticipantLink:
@@ -181,7 +184,21 @@ class ParticipantLink:
         return callback
 
     def _on_view(self, view: View, now: int) -> None:
+        self.last_view_ns = now
+        self._offsets.append((now, view.server_time_ns - now))
         self.model.on_view(view, now)
+
+    def tick_phase_ns(self) -> int:
+        """Local monotonic time of a recent server tick (0: no recent view), for tick alignment.
+
+        Views stamp the tick's time on the server clock; server − local offsets measured on the
+        last ~2 s of views are max-filtered (the least-delayed view gives the offset, so late or
+        batched arrivals do not move the estimate)."""
+        offs = list(self._offsets)
+        if not offs or self._clock() - offs[-1][0] > 500_000_000:
+            return 0
+        best = max(o for _, o in offs)
+        return offs[-1][0] + offs[-1][1] - best
 
     def _on_ack(self, ack: AnswerAck, now: int) -> None:
         self.model.on_ack(ack, now)

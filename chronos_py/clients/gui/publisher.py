@@ -7,6 +7,11 @@ instant. A thread woken late (a loaded CPU) catches up on the deadlines it misse
 back to back, so the long-run rate stays exactly the nominal one; after a stall longer than
 ``max_catchup`` periods the missed deadlines are skipped instead (counted in ``missed``), so a
 stall never turns into a long burst. ``seq`` increases by exactly 1 per sample sent.
+
+Optionally the grid is phase-locked to the server's tick: ``align(deadline_ns) -> shift_ns`` is
+called once per period and the shift added to every later deadline (a first-order PLL on the
+views' arrival, so a sample is sent a few ms before the tick that will carry it instead of waiting
+0-25 ms for it). Locked, the rate is the server's 40 Hz; the shifts are bounded by the PLL's gain.
 """
 
 from __future__ import annotations
@@ -31,11 +36,15 @@ class FixedRatePublisher:
 
     def __init__(self, sample: Callable[[int], float], send: Callable[[int, int, float], None],
                  rate_hz: float = PUBLISH_RATE_HZ, clock_ns: Callable[[], int] = time.monotonic_ns,
-                 first_seq: int = 0, max_catchup: int = 4):
+                 first_seq: int = 0, max_catchup: int = 4,
+                 align: Callable[[int], int] | None = None):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
         self.period_ns = int(round(1e9 / rate_hz))
         self.max_catchup = int(max_catchup)
+        self.align = align
+        self.total_shift_ns = 0
+        self.next_deadline_ns = 0  # the next sampling deadline (monotonic ns), for inspection
         self._sample, self._send, self._clock = sample, send, clock_ns
         self.seq = first_seq
         self.sent = 0
@@ -91,3 +100,12 @@ class FixedRatePublisher:
                 self.send_errors += 1
                 self.last_error = err
             deadline += period
+            if self.align is not None:
+                try:
+                    shift = int(self.align(deadline))
+                except Exception as err:  # a faulty phase estimate must not stop publishing
+                    shift, self.last_error = 0, err
+                shift = max(-period // 2, min(period // 2, shift))
+                deadline += shift
+                self.total_shift_ns += shift
+            self.next_deadline_ns = deadline
