@@ -178,6 +178,8 @@ class ParticipantApp:
         self.frames += 1
         if self.last is None or snap.screen != self.last.screen or snap.link != self.last.link:
             self._announce(snap)
+            # The pointer would cover the ball it moves: hidden while moving, shown to answer.
+            pygame.mouse.set_visible(snap.screen not in ("countdown", "trial"))
         self.last, self.last_own_x = snap, own_x
         self.screens_seen[snap.screen] = self.screens_seen.get(snap.screen, 0) + 1
         self._maybe_screenshot(snap, own_x, now)
