@@ -73,6 +73,10 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")
     t.add_argument("--rerun-connect", default=None, metavar="URL", help="stream to a running Rerun viewer")
     t.add_argument("--rerun-save", default=None, metavar="PATH", help="write the live view to an .rrd file")
+    p.add_argument("--secrets", default=None, metavar="FILE",
+                   help="accounts for Zenoh user/password authentication and the router's per-participant "
+                        "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
+                        "taken from the command line. Without it the server runs UNAUTHENTICATED")
     p.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
     return p
@@ -85,6 +89,8 @@ def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Pop
         cmd += ["--profile", args.synthetic_profile]
     if args.verbose:
         cmd.append("-v")
+    if getattr(args, "_secrets_source", None):   # the same secrets file (a 'multi' account covers them)
+        cmd += ["--secrets", args._secrets_source]
     return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
 
 
@@ -192,6 +198,23 @@ def main(argv: list[str] | None = None) -> int:
     else:
         session = args.session or keys.DEFAULT_SESSION
 
+    # access control (issue 9): usrpwd + ACL on the embedded router, or the server's own account
+    # when joining an external router; unauthenticated (with a loud banner) without a secrets file
+    from chronos_py.security import RouterSecurity, apply_client_auth, refuse_secrets_in_cfg
+    try:
+        refuse_secrets_in_cfg(args.cfg)
+        security = RouterSecurity.from_args(args.secrets, session)
+        if listen:
+            cfg = security.apply(cfg)
+        elif security.secrets is not None and security.secrets.server is not None:
+            cfg = apply_client_auth(cfg, security.secrets.server)
+    except ValueError as e:
+        print(f"chronos-server: {e}", file=sys.stderr)
+        return 2
+    args._secrets_source = security.source
+    if listen:
+        security.announce(sys.stderr)
+
     endpoint = loopback_endpoint(listen[0]) if listen else (connect[0] if connect else None)
     if listen:
         print(f"LISTENING {listen[0]}", flush=True)
@@ -269,6 +292,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"recording: {recorder.path}", flush=True)
         for s, h in old.items():
             signal.signal(s, h)
+        security.close()
     return rc
 
 

@@ -31,6 +31,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rate", type=float, default=40.0, help="publish rate, Hz (default 40)")
     p.add_argument("--align-lead-ms", type=float, default=None, metavar="MS",
                    help="phase-lock publishing to MS ms before the server's tick (shorter wait)")
+    p.add_argument("--secrets", default=None, metavar="FILE",
+                   help="account(s) when the server requires authentication (or $CHRONOS_SECRETS): a "
+                        "file with user + password, or a secrets file with an account covering these "
+                        "participants; passwords never on the command line")
     p.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
     return p
@@ -57,6 +61,12 @@ def main(argv: list[str] | None = None) -> int:
         else:
             humans = default_humans(pids, args.seed)
         cfg, _, connect = config_from_args(args)
+        from chronos_py.security import (apply_client_auth, load_credentials, refuse_secrets_in_cfg,
+                                         resolve_secrets_path)
+        refuse_secrets_in_cfg(args.cfg)
+        secrets_path = resolve_secrets_path(args.secrets)
+        if secrets_path is not None:     # SecretsError is a ValueError
+            cfg = apply_client_auth(cfg, load_credentials(secrets_path, list(pids)))
     except ValueError as e:
         print(f"chronos-synth: {e}", file=sys.stderr)
         return 2

@@ -129,9 +129,9 @@ class RouterSecurity:
     def describe(self) -> str:
         if self.secrets is None:
             return "unauthenticated"
-        n = len(self.secrets.participants) + len(self.secrets.multi)
-        return (f"authenticated: {n} participant account(s) from {self.source or 'secrets'}, "
-                f"access control on (default deny)")
+        n, m = len(self.secrets.participants), len(self.secrets.multi)
+        return (f"authenticated: {n} participant account(s)" + (f" + {m} multi-participant" if m else "")
+                + f" from {self.source or 'secrets'}, access control on (default deny)")
 
     def announce(self, stream: TextIO | None = None) -> None:
         """Say on start which mode runs: a loud banner when unauthenticated."""

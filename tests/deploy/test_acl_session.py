@@ -1,10 +1,9 @@
 """A whole authenticated session through the real CLIs: the ACL covers everything the server and
 the synthetic humans use, and a participant who tries to impersonate others is stopped.
 
-The router and client accounts are given to ``chronos-server`` / ``chronos-synth`` as Zenoh
-config files (``-c FILE``, the standard flag; the same sections that
-``chronos_py.security.RouterSecurity`` / ``apply_client_auth`` insert). Participants 1 and 2 are
-synthetic humans with their own accounts; participant 3 is played by this test with p3's
+The accounts come from one secrets file: ``chronos-server --secrets FILE`` (usrpwd + ACL on the
+embedded router) and ``chronos-synth --participants K-K --secrets FILE`` (picks participant K's
+own account). Participants 1 and 2 are synthetic humans with their own accounts; participant 3 is played by this test with p3's
 account: it publishes its own hand samples, and also forged samples for participant 1, a forged
 view for participant 2 and a forged "end" control event. An observer logged in as p2 watches
 p2's view.
@@ -13,36 +12,25 @@ p2's view.
 from __future__ import annotations
 
 import json
+import subprocess
 import threading
 import time
 
 import pytest
+import yaml
 import zenoh
 
-from chronos_py.security import RouterSecurity, apply_client_auth, generate_secrets
+from chronos_py.security import apply_client_auth, generate_secrets
 from chronos_py.wire import keys
 from chronos_py.wire.codec import encode
 from chronos_py.wire.messages import BallSlot, ControlEvent, HandSample, View
 from chronos_py.wire.zconfig import free_tcp_port
-from deploy_helpers import Collector, client_config, read_recording, start_server, start_synth, stop_all
+from deploy_helpers import BIN, Collector, client_config, read_recording, start_server, start_synth, stop_all
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
 S = keys.DEFAULT_SESSION
 FORGED_INSTANCE = 424242
-
-
-def _write_json5(path, cfg: zenoh.Config, sections: list[str]) -> str:
-    data: dict = {}
-    for s in sections:
-        node = data
-        parts = s.split("/")
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-        node[parts[-1]] = json.loads(cfg.get_json(s))
-    path.write_text(json.dumps(data))
-    path.chmod(0o600)
-    return str(path)
 
 
 def test_authenticated_session_and_impersonation_denied(tmp_path):
@@ -51,56 +39,54 @@ def test_authenticated_session_and_impersonation_denied(tmp_path):
     ep = f"tcp/127.0.0.1:{port}"
     rec_dir = tmp_path / "rec"
     procs = []
-    with RouterSecurity(secrets, S) as sec:
-        router_file = _write_json5(tmp_path / "router.json5", sec.apply(zenoh.Config()),
-                                   ["transport/auth/usrpwd", "access_control"])
-        client_files = {k: _write_json5(tmp_path / f"p{k}.json5",
-                                        apply_client_auth(zenoh.Config(), secrets.participants[k]),
-                                        ["transport/auth/usrpwd"]) for k in (1, 2)}
-        try:
-            server, _ = start_server(["--participants", "3", "--avatar", "naive", "--countdown", "1",
-                                      "--duration", "6", "--wait-timeout", "30", "--record", str(rec_dir),
-                                      "-c", router_file, "--listen", ep, "--no-multicast-scouting"])
-            procs.append(server)
-            time.sleep(0.5)
-            synths = {k: start_synth(k, ep, ["-c", client_files[k]]) for k in (1, 2)}
-            procs += list(synths.values())
-            watch = Collector()
-            stop = threading.Event()
-            with zenoh.open(apply_client_auth(client_config(ep), secrets.participants[3])) as p3, \
-                    zenoh.open(apply_client_auth(client_config(ep), secrets.participants[2])) as obs:
-                obs.declare_subscriber(keys.view(S, 2), watch)
-                token = p3.liveliness().declare_token(keys.presence(S, 3))
+    secrets_file = tmp_path / "secrets.yaml"
+    secrets_file.write_text(yaml.safe_dump(secrets.model_dump(mode="json")))
+    secrets_file.chmod(0o600)
+    try:
+        server, _ = start_server(["--participants", "3", "--avatar", "naive", "--countdown", "1",
+                                  "--duration", "6", "--wait-timeout", "30", "--record", str(rec_dir),
+                                  "--secrets", str(secrets_file), "--listen", ep, "--no-multicast-scouting"])
+        procs.append(server)
+        time.sleep(0.5)
+        synths = {k: start_synth(k, ep, ["--secrets", str(secrets_file)]) for k in (1, 2)}
+        procs += list(synths.values())
+        watch = Collector()
+        stop = threading.Event()
+        with zenoh.open(apply_client_auth(client_config(ep), secrets.participants[3])) as p3, \
+                zenoh.open(apply_client_auth(client_config(ep), secrets.participants[2])) as obs:
+            obs.declare_subscriber(keys.view(S, 2), watch)
+            token = p3.liveliness().declare_token(keys.presence(S, 3))
 
-                def play():
-                    seq = 0
-                    while not stop.is_set():
-                        now = time.monotonic_ns()
-                        p3.put(keys.hand(S, 3), encode(HandSample(participant=3, seq=seq, client_time_ns=now,
-                                                                  x=0.5, device="other", instance=7)))
-                        if seq % 10 == 5:     # impersonation attempts, 4 per second
-                            p3.put(keys.hand(S, 1), encode(HandSample(
-                                participant=1, seq=10**6 + seq, client_time_ns=now, x=4.9,
-                                instance=FORGED_INSTANCE)))
-                            p3.put(keys.view(S, 2), encode(View(
-                                participant=2, tick=999_999, server_time_ns=now, state="trial",
-                                balls=[BallSlot(slot=1, x=-4.9)])))
-                            p3.put(keys.control(S), encode(ControlEvent(state="end", server_time_ns=now,
-                                                                        message="forged")))
-                        seq += 1
-                        stop.wait(0.025)
+            def play():
+                seq = 0
+                while not stop.is_set():
+                    now = time.monotonic_ns()
+                    p3.put(keys.hand(S, 3), encode(HandSample(participant=3, seq=seq, client_time_ns=now,
+                                                              x=0.5, device="other", instance=7)))
+                    if seq % 10 == 5:     # impersonation attempts, 4 per second
+                        p3.put(keys.hand(S, 1), encode(HandSample(
+                            participant=1, seq=10**6 + seq, client_time_ns=now, x=4.9,
+                            instance=FORGED_INSTANCE)))
+                        p3.put(keys.view(S, 2), encode(View(
+                            participant=2, tick=999_999, server_time_ns=now, state="trial",
+                            balls=[BallSlot(slot=1, x=-4.9)])))
+                        p3.put(keys.control(S), encode(ControlEvent(state="end", server_time_ns=now,
+                                                                    message="forged")))
+                    seq += 1
+                    stop.wait(0.025)
 
-                t = threading.Thread(target=play, daemon=True)
-                t.start()
-                out, err = server.communicate(timeout=60)
-                stop.set()
-                t.join(5)
-                token.undeclare()
-            assert server.returncode == 0, err
-            for p in synths.values():
-                assert p.wait(timeout=20) == 0           # they ended on the REAL end event
-        finally:
-            stop_all(procs)
+            t = threading.Thread(target=play, daemon=True)
+            t.start()
+            out, err = server.communicate(timeout=60)
+            stop.set()
+            t.join(5)
+            token.undeclare()
+        assert server.returncode == 0, err
+        assert "access control on" in err and "UNAUTHENTICATED" not in err
+        for p in synths.values():
+            assert p.wait(timeout=20) == 0           # they ended on the REAL end event
+    finally:
+        stop_all(procs)
     rec = read_recording(next(rec_dir.glob("*.mcap")))
     hands: dict[int, list[dict]] = {}
     for m in rec["/hand"]:
@@ -119,3 +105,35 @@ def test_authenticated_session_and_impersonation_denied(tmp_path):
     views = [json.loads(p) for p in watch.payloads()]
     assert len(views) > 0.8 * 40 * trial_s
     assert all(v["tick"] != 999_999 for v in views)
+
+
+def _server_run(args: list[str], env: dict | None = None) -> subprocess.CompletedProcess:
+    import os
+
+    return subprocess.run([str(BIN / "chronos-server"), "--participants", "1", "--countdown", "0",
+                           "--duration", "0.2", "--wait-timeout", "0.2", "--listen", "tcp/127.0.0.1:0",
+                           "--no-multicast-scouting", *args], capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, **(env or {})))
+
+
+def test_server_cli_security_modes(tmp_path):
+    # unauthenticated: runs, and says so loudly before anything else
+    r = _server_run([], env={"CHRONOS_SECRETS": ""})
+    assert r.returncode == 0, r.stderr
+    assert r.stderr.lstrip().startswith("#####") and "UNAUTHENTICATED MODE" in r.stderr
+    # secrets on the command line are refused
+    r = _server_run(["--cfg", 'transport/auth/usrpwd/password:"hunter22"'])
+    assert r.returncode == 2 and "not accepted on the command line" in r.stderr
+    assert "LISTENING" not in r.stdout
+    # a bad secrets file: one line naming the file, the field and the reason, before listening
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("participants:\n  1: {user: p1, password: short}\n")
+    r = _server_run(["--secrets", str(bad)])
+    assert r.returncode == 2 and str(bad) in r.stderr and "participants.1.password" in r.stderr
+    assert "LISTENING" not in r.stdout
+    # $CHRONOS_SECRETS selects the file
+    good = tmp_path / "good.yaml"
+    good.write_text(yaml.safe_dump(generate_secrets([1]).model_dump(mode="json")))
+    good.chmod(0o600)
+    r = _server_run([], env={"CHRONOS_SECRETS": str(good)})
+    assert r.returncode == 0 and "access control on" in r.stderr and "UNAUTHENTICATED" not in r.stderr
