@@ -19,6 +19,7 @@ import yaml
 
 ROOT = Path(__file__).resolve().parents[2]
 COMPOSE = yaml.safe_load((ROOT / "docker-compose.yml").read_text())
+SECURE = yaml.safe_load((ROOT / "docker-compose.secure.yml").read_text())
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 SCRIPTS = PYPROJECT["project"]["scripts"]
 
@@ -66,9 +67,10 @@ def test_services_are_one_server_and_the_protocols_roster_of_synthetic_humans():
 
 
 @pytest.mark.integration
-@pytest.mark.parametrize("name", list(COMPOSE["services"]))
-def test_commands_use_real_clis_and_flags(name):
-    cmd = [str(x) for x in _services()[name]["command"]]
+@pytest.mark.parametrize("name, doc", [(n, "base") for n in COMPOSE["services"]]
+                         + [(n, "secure") for n in SECURE["services"]])
+def test_commands_use_real_clis_and_flags(name, doc):
+    cmd = [str(x) for x in (COMPOSE if doc == "base" else SECURE)["services"][name]["command"]]
     script = cmd[0]
     assert script in SCRIPTS, f"{script} is not a console script of pyproject.toml"
     args = _parser_for(script).parse_args(cmd[1:])     # SystemExit(2) on an unknown flag
@@ -167,3 +169,22 @@ def test_dockerignore_keeps_local_state_out():
     assert any(p.startswith("secrets") for p in ignored)
     for needed in ("chronos_py", "participants", "policies", "protocols", "pyproject.toml", "setup.py"):
         assert needed not in ignored
+
+
+def test_secure_override_only_adds_the_mounted_secrets_file():
+    assert set(SECURE["services"]) == set(COMPOSE["services"])
+    (secret_name, secret), = SECURE["secrets"].items()
+    src = secret["file"]
+    for name, svc in SECURE["services"].items():
+        cmd = [str(x) for x in svc["command"]]
+        i = cmd.index("--secrets")
+        assert cmd[:i] + cmd[i + 2:] == [str(x) for x in COMPOSE["services"][name]["command"]], name
+        (mount,) = svc["secrets"]
+        assert mount["source"] == secret_name and mount["target"] == cmd[i + 1]
+        assert mount["mode"] == 0o400      # readable by the container's user only (no warning)
+    # the secrets file never enters git or the image
+    assert "secrets*.yaml" in (ROOT / ".gitignore").read_text().split()
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    import fnmatch
+
+    assert any(fnmatch.fnmatch(Path(src).name, pat) for pat in ignored)
