@@ -1,7 +1,7 @@
 """Multi-host session over Linux network namespaces: one link cut mid-trial and restored.
 
-The server (``chronos-server``, embedded router, free session of 3 participants, recording) runs
-in one namespace; three synthetic humans (``chronos-synth``) run each in their own namespace and
+The server (``chronos-server``, embedded router, free session of 3 participants, recording,
+``--secrets``: user/password + ACL) runs in one namespace; three synthetic humans (``chronos-synth``) run each in their own namespace and
 connect over TCP across their veth link. Mid-trial, participant 2's link is taken down for 5 s
 (no reset is sent, like a pulled cable) and brought back. Both ends use a 2 s Zenoh lease
 (``--cfg transport/link/tx/lease:2000``: the standard flag) so the loss is noticed quickly, and
@@ -80,16 +80,26 @@ def lab():
 def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, tmp_path):
     rec_dir = tmp_path / "rec"
     env = dict(os.environ, PYTHONUNBUFFERED="1")
+    # authenticated, as a multi-host lab should run: each host logs in with its own account, and
+    # must log in again when it reconnects after the cut
+    import yaml
+
+    from chronos_py.security import generate_secrets
+
+    secrets = tmp_path / "secrets.yaml"
+    secrets.write_text(yaml.safe_dump(generate_secrets([1, 2, 3], multi_user=None).model_dump(mode="json")))
+    secrets.chmod(0o600)
+    AUTH = ["--secrets", str(secrets)]
     server = lab.popen(lab.server_ns, [
         str(BIN / "chronos-server"), "--participants", "3", "--avatar", "none", "--countdown", "1",
         "--duration", str(TRIAL_S), "--wait-timeout", "40", "--record", str(rec_dir),
-        "--listen", "tcp/0.0.0.0:7447", *FAST], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+        "--listen", "tcp/0.0.0.0:7447", *FAST, *AUTH], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, env=env)
     line = server.stdout.readline()
     assert line.startswith("LISTENING"), line + server.stderr.read()
     synths = [lab.popen(ns, [
         str(BIN / "chronos-synth"), "--participants", f"{k}-{k}", "--seed", "5",
-        "--connect", f"tcp/{lab.server_addr(k)}:7447", *FAST, *RETRY],
+        "--connect", f"tcp/{lab.server_addr(k)}:7447", *FAST, *RETRY, *AUTH],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
         for k, ns in enumerate(lab.client_ns, start=1)]
 
@@ -103,6 +113,7 @@ def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, t
 
     out, err = server.communicate(timeout=TRIAL_S + 30)
     assert server.returncode == 0, err
+    assert "access control on" in err
     for s in synths:
         s.wait(timeout=20)
     files = sorted(rec_dir.glob("*.mcap"))
