@@ -185,7 +185,7 @@ def main(argv=None) -> int:
         policy = resolve_policy(args.policy, Path(tmp))
         print(f"capacity at 40 Hz, CA avatar ({Path(policy).name}) attached to all, {args.seconds:g} s "
               f"per size, load={args.load}, realtime={args.realtime}", flush=True)
-        rows, best = [], {}
+        rows, best, failed = [], {}, {}
         for graph in args.graphs:
             best[graph] = 0
             for n in args.sizes:
@@ -195,12 +195,14 @@ def main(argv=None) -> int:
                       f"proc p50 {r['proc_p50_ms']:6.3f} ms p99 {r['proc_p99_ms']:7.3f} ms  "
                       f"accepted {100 * r['accepted_rate']:5.1f} %  present {r['present']}  "
                       f"{'PASS' if r['passed'] else 'FAIL'}", flush=True)
-                if r["passed"]:
-                    best[graph] = max(best[graph], n)
-                elif not args.keep_going:
-                    break
+                if r["passed"] and not failed.get(graph):
+                    best[graph] = n  # every size up to n passed
+                if not r["passed"]:
+                    failed[graph] = True
+                    if not args.keep_going:
+                        break
     for graph, n in best.items():
-        print(f"largest group held ({graph}): {n} participants  "
+        print(f"largest group held ({graph}, every size up to it passed): {n} participants  "
               f"(original Chronos: {ORIGINAL_CHRONOS_MAX}; ratio {n / ORIGINAL_CHRONOS_MAX:.1f}x)")
     if args.json:
         print(json.dumps({"rows": rows, "best": best}))

@@ -55,11 +55,11 @@ def probe(port: int, seconds: float, session: str, align_ms: float | None) -> No
         t = time.monotonic_ns()
         raw.append(t - int(s.payload.to_bytes()))
 
-    subs = [b.declare_subscriber(keys.view(session, 2), on_view), b.declare_subscriber("bench/raw", on_raw)]
+    subs = [b.declare_subscriber(keys.view(session, 2), on_view), b.declare_subscriber(keys.BENCH_RAW, on_raw)]
     toks = [a.liveliness().declare_token(keys.presence(session, 1)),
             b.liveliness().declare_token(keys.presence(session, 2))]
     p1, p2 = a.declare_publisher(keys.hand(session, 1)), b.declare_publisher(keys.hand(session, 2))
-    praw = a.declare_publisher("bench/raw")
+    praw = a.declare_publisher(keys.BENCH_RAW)
     time.sleep(1.5)
     period = 25_000_000
     t0 = time.monotonic_ns()

@@ -122,6 +122,9 @@ def participant_of(key: str) -> int:
     return int(last)
 
 
+#: Benchmarks only: raw Zenoh messages through the session's router (not part of the protocol).
+BENCH_RAW = "chronos-bench/raw"
+
 #: Recording topics (MCAP channels) for server-side streams, named like the wire keys.
 TOPIC_HAND = "/hand"
 TOPIC_VIEW = "/view"
