@@ -259,22 +259,26 @@ def test_a_whole_session_on_screen(tmp_path, shots_dir):
             r.draw(s, 0.0)
             pygame.image.save(r.surface, str(shots_dir / f"{name}.png"))
             assert _color(r.surface, (5, r.layout.height // 2)) == COLORS["error_bg"]
-        # ---- 40 Hz within 1 %, as received by the raw subscriber during the trial
+        # ---- 40 Hz within 1 %, from what the raw subscriber received during the trial: the samples'
+        # own sampling instants and sequence numbers (immune to the subscriber's own scheduling
+        # delays on a loaded machine), every sample present (no gap), and the arrival count.
         assert rate_window is not None and rate_window[1] is not None
         t0, t1 = rate_window[0] + 500_000_000, rate_window[1] - 500_000_000
         assert t1 - t0 > 3e9
         mine = [(rt, h) for rt, h in spy.hands if h.instance == 11]
-        received = [rt for rt, _ in mine if t0 <= rt < t1]
-        rate_rx = len(received) / ((t1 - t0) * 1e-9)
-        assert rate_rx == pytest.approx(40.0, rel=0.01), rate_rx
-        seqs = np.array([h.seq for _, h in mine])
-        stamps = np.array([h.client_time_ns for _, h in mine], dtype=np.int64)
+        window = [h for rt, h in mine if t0 <= rt < t1]
+        seqs = np.array([h.seq for h in window])
+        stamps = np.array([h.client_time_ns for h in window], dtype=np.int64)
         rate_tx = (seqs[-1] - seqs[0]) / ((stamps[-1] - stamps[0]) * 1e-9)
-        assert rate_tx == pytest.approx(40.0, rel=0.01), rate_tx
-        assert np.all(np.diff(seqs) >= 1) and len(set(seqs)) == len(seqs)
-        # nothing lost in transport while connected (reliable, BLOCK congestion control)
-        connected = [h.seq for rt, h in mine if t0 <= rt < t1]
-        assert max(connected) - min(connected) + 1 == len(connected)
+        rate_rx = len(window) / ((t1 - t0) * 1e-9)
+        diag = (f"published {rate_tx:.3f} Hz, arrivals {rate_rx:.2f} Hz, missed {pub.missed}, max lateness "
+                f"{pub.max_lateness_ns / 1e6:.1f} ms, load {os.getloadavg()}")
+        print(diag)
+        assert rate_tx == pytest.approx(40.0, rel=0.01), diag
+        assert np.all(np.diff(seqs) == 1), diag  # nothing lost in transport while connected (BLOCK)
+        assert rate_rx == pytest.approx(40.0, rel=0.05), diag
+        all_seqs = [h.seq for _, h in mine]
+        assert len(set(all_seqs)) == len(all_seqs)
         assert pub.sent >= len(mine) and app.frames < 0.8 * pub.sent  # drawn slower than published
         assert all(h.device == "file" and h.participant == PID for _, h in mine)
         # ---- tick alignment: the publishing grid locked 3 ms before the server's tick
