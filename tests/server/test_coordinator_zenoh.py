@@ -135,3 +135,54 @@ def test_late_join_gets_admission_and_no_balls_until_next_trial(port):
         finally:
             for c in (a, b, late):
                 c.close()
+
+
+def test_slow_sink_does_not_hold_the_tick(port):
+    """A recorder that takes 20 ms per record (far slower than the records come) delays only
+    itself: the tick keeps its 40 Hz."""
+    calls = []
+
+    def slow_sink(topic, msg, t):
+        calls.append(topic)
+        time.sleep(0.02)
+
+    with Coordinator(session="t", zenoh_config=router_config(port), sink=slow_sink) as coord:
+        c = ScriptedClient(port, 1)
+        try:
+            c.join()
+            assert wait_for(lambda: coord.present() == {1})
+            coord.apply_trial(TrialSpec(participants=(1,), graph="solo", trial_index=0))
+            coord.set_state("trial", 0)
+            k0, t0, n0 = coord.tick, time.monotonic(), len(calls)
+            run_clients([c], 1.5, x_of)
+            ticks = coord.tick - k0
+            elapsed = time.monotonic() - t0
+            done = len(calls) - n0
+        finally:
+            c.close()
+    assert ticks >= 40 * elapsed * 0.9
+    assert done <= elapsed / 0.02 + 5 < 3 * 40 * elapsed  # the sink fell behind 3 records/tick ...
+    assert coord.stats()["missed_deadlines"] <= 2  # ... and the tick did not care
+
+
+def test_replaced_participant_rests_and_neighbours_see_the_avatar(port):
+    with Coordinator(session="t", zenoh_config=router_config(port)) as coord:
+        clients = [ScriptedClient(port, p) for p in (1, 2, 3, 4)]
+        try:
+            for c in clients:
+                c.join()
+            assert wait_for(lambda: coord.present() == {1, 2, 3, 4})
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3, 4), graph="ring", trial_index=2, slot_seed=3,
+                                        avatar=AvatarSpec(kind="fixed", fixed_omega=4.0, replaces=3)))
+            coord.set_state("trial", 2)
+            run_clients(clients, 0.6, x_of)
+            v3 = clients[2].views[-1][1]
+            assert v3.instruction == "rest" and v3.balls == []
+            for c in (clients[1], clients[3]):  # 2 and 4 saw participant 3: now the avatar, same count
+                v = c.views[-1][1]
+                assert v.instruction == "move" and len(v.balls) == 2
+                assert "avatar" in coord.slot_identities(c.pid) and "p3" not in coord.slot_identities(c.pid)
+            assert "avatar" not in coord.slot_identities(1)
+        finally:
+            for c in clients:
+                c.close()
