@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import math
 from collections import OrderedDict
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -97,15 +98,17 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
     """All the numbers of one session (one group) as a JSON-able dict."""
     notes = list(session.notes)
     rng = np.random.default_rng(seed)
+    all_trials = session.trials
+    session = replace(session, trials=[t for t in session.trials if t.complete])
     trials_out = []
     per_trial: dict[int, dict] = {}
-    for tr in session.trials:
+    for tr in all_trials:
         m = trial_metrics(tr, window_s)
         on_net, on_tot = online_means(tr)
         row = {"index": tr.index, "condition": tr.condition, "humans": tr.humans,
                "replaced": tr.replaced, "avatar": tr.avatar, "policy": tr.policy,
                "n_ticks": int(len(tr.tick)), "duration_s": tr.duration_s,
-               "paper_metric": paper_metric(tr), "solo": tr.is_solo,
+               "paper_metric": paper_metric(tr), "solo": tr.is_solo, "complete": tr.complete,
                "metrics": {s: m[s].to_dict() for s in SOURCES},
                "online": {"r_net": on_net, "r_tot": on_tot}}
         trials_out.append(row)
@@ -242,6 +245,7 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
         "group": session.group, "path": session.path, "session_id": session.session_id,
         "truncated": session.truncated, "truncation_reason": session.truncation_reason,
         "tick_dt": session.dt, "rho_window_s": window_s, "n_trials": len(session.trials),
+        "n_incomplete_trials": len(all_trials) - len(session.trials),
         "solo_frequencies": {f"p{p}": w for p, w in sorted(solo.items())},
         "coupling": coupling, "trials": trials_out, "conditions": conditions,
         "questionnaire": quest, "replications_per_trial": n_replications if reps else 0,
@@ -369,7 +373,8 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
         for t in g["trials"]:
             m = t["metrics"]
             syn = t.get("synthetic", {}).get("mean", {}).get(t["paper_metric"])
-            L.append(f"| {t['index']} | {t['condition']} | {_f(t['duration_s'], 1)} "
+            cond = t["condition"] if t.get("complete", True) else f"{t['condition']} (unfinished)"
+            L.append(f"| {t['index']} | {cond} | {_f(t['duration_s'], 1)} "
                      f"| {_f(m['recorded']['r_net'])} / {_f(m['alg1']['r_net'])} / {_f(m['hilbert']['r_net'])} "
                      f"| {_f(m['recorded']['r_tot'])} / {_f(m['alg1']['r_tot'])} / {_f(m['hilbert']['r_tot'])} "
                      f"| {_f(m['recorded']['rho_net'])} | {_f(m['recorded']['rho_tot'])} "

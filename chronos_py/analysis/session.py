@@ -108,6 +108,10 @@ class TrialData:
     dt: float
     replaced_theta: np.ndarray | None = None  # (T,) phases of the replaced participant
     config: dict = field(default_factory=dict)
+    #: the runner recorded the trial as stopped normally (False: aborted, or cut by a kill);
+    #: True when the recording has no runner events at all (a free session)
+    complete: bool = True
+    source: str = ""  # the recording file it came from
 
     @property
     def has_avatar(self) -> bool:
@@ -326,6 +330,11 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
     params = alg1_params or PhaseEstimatorParams()
     theta_alg1 = _run_alg1(x_raw, new_raw, dts if params.centre_time_constant_s is None else dt, params)
 
+    # --- which trials the runner finished --------------------------------------------------------
+    stopped = {int(ev["trial_index"]) for ev in trial_events
+               if ev.get("event") == "stopped" and ev.get("trial_index") is not None}
+    has_runner = bool(trial_events)
+
     # --- assemble trials --------------------------------------------------------------------
     trials: list[TrialData] = []
     trial_ticks: dict[int, list[int]] = {}
@@ -379,7 +388,11 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
             x_raw=xr, theta_alg1=ta, fresh=fr,
             online_r_net=np.array([_num(phases[k].get("r_net")) for k in ks]),
             online_r_tot=np.array([_num(phases[k].get("r_tot")) for k in ks]),
-            omega_a=omega_a, dt=dt, replaced_theta=rth, config=cfg))
+            omega_a=omega_a, dt=dt, replaced_theta=rth, config=cfg,
+            complete=(ti in stopped) or not has_runner, source=str(path)))
+        if not trials[-1].complete:
+            notes.append(f"trial {ti} ({cfg.get('condition')}) was not finished in {Path(path).name} "
+                         f"({len(ks)} ticks): left out of the statistics")
 
     cond_of = {tr.index: tr.condition for tr in trials}
     for ti, cfg in configs.items():
@@ -449,4 +462,33 @@ def _answer(d: dict, cond_of: dict) -> Answer | None:
                   timed_out=not bool(d.get("answered", choice is not None)))
 
 
-__all__ = ["Answer", "TrialData", "SessionData", "load_session", "AVATAR"]
+def merge_sessions(parts: list[SessionData]) -> SessionData:
+    """One session from the files of a resumed session (``<sid>.mcap``, ``<sid>.resume1.mcap``, …,
+    given in order): per trial index the finished copy wins (a trial cut by the kill in one file is
+    run again in the next), else the latest; answers per (participant, trial) the latest."""
+    if len(parts) == 1:
+        return parts[0]
+    by_index: dict[int, TrialData] = {}
+    for part in parts:
+        for tr in part.trials:
+            old = by_index.get(tr.index)
+            if old is None or tr.complete or not old.complete:
+                by_index[tr.index] = tr
+    answers: dict[tuple[int, int], Answer] = {}
+    solo: dict[int, float] = {}
+    notes: list[str] = []
+    for part in parts:
+        for a in part.answers:
+            answers[(a.participant, a.trial_index)] = a
+        solo.update(part.solo_frequency_recorded)
+        notes += [f"{Path(part.path).name}: {n}" for n in part.notes]
+    first = parts[0]
+    return SessionData(path=" + ".join(p.path for p in parts), session_id=first.session_id,
+                       metadata=first.metadata, trials=[by_index[k] for k in sorted(by_index)],
+                       answers=list(answers.values()), solo_frequency_recorded=solo,
+                       truncated=any(p.truncated for p in parts),
+                       truncation_reason="; ".join(p.truncation_reason for p in parts if p.truncation_reason) or None,
+                       dt=first.dt, notes=notes + [f"merged {len(parts)} files of session {first.session_id}"])
+
+
+__all__ = ["Answer", "TrialData", "SessionData", "load_session", "merge_sessions", "AVATAR"]

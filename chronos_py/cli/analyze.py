@@ -6,7 +6,8 @@ condition the paper's metric; exact one-sided Wilcoxon tests of each condition a
 of the questionnaire answers against the recorded chance level; the coupling c estimated per group
 and synthetic replications of every trial with it; one-way ANOVA synthetic vs real (Bonferroni).
 
-A folder argument analyses every ``*.mcap`` in it, one session = one group. ``--out DIR`` writes
+A folder argument analyses every ``*.mcap`` in it, one session = one group (the files of a resumed
+session, which share its session id, are merged: a trial cut by the kill counts once, finished). ``--out DIR`` writes
 ``report.md``, ``analysis.json`` and ``experiment_results.png``; ``--json`` prints the same numbers
 as JSON on stdout. Exit status 0, 2 on bad arguments or an unreadable recording.
 """
@@ -36,6 +37,14 @@ def _sessions(inputs: list[str]) -> list[Path]:
         else:
             raise FileNotFoundError(f"{p}: no such recording or folder")
     return out
+
+
+def _part_number(session) -> int:
+    """0 for a session's first file, k for its k-th resume (recording metadata ``session.part``)."""
+    try:
+        return int(session.metadata.get("session", {}).get("part", 0))
+    except (TypeError, ValueError):
+        return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -87,18 +96,26 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-analyze: {exc}", file=sys.stderr)
         return 2
     from chronos_py.analysis.report import analyse_session, make_figures, render_markdown
-    from chronos_py.analysis.session import load_session
+    from chronos_py.analysis.session import load_session, merge_sessions
 
-    groups = []
+    loaded = []
     for p in paths:
         try:
-            session = load_session(p)
-        except Exception as exc:  # noqa: BLE001 - name the file and go on with the others
+            loaded.append(load_session(p))
+        except Exception as exc:  # noqa: BLE001 - name the file
             print(f"chronos-analyze: {p}: cannot read the recording: {type(exc).__name__}: {exc}",
                   file=sys.stderr)
             return 2
+    # the files of a resumed session (same session id) are one group
+    by_sid: dict[str, list] = {}
+    for s in loaded:
+        by_sid.setdefault(s.session_id or s.path, []).append(s)
+    groups = []
+    for parts in by_sid.values():
+        parts.sort(key=_part_number)
+        session = merge_sessions(parts)
         if not session.trials:
-            print(f"chronos-analyze: {p}: no trial found ({'; '.join(session.notes) or 'empty'})",
+            print(f"chronos-analyze: {session.path}: no trial found ({'; '.join(session.notes) or 'empty'})",
                   file=sys.stderr)
         groups.append(analyse_session(
             session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,

@@ -105,8 +105,10 @@ def test_truncated_and_recovered_recording_still_analyses(simulated_recording, t
     last_ok = s2.trials[-2]
     ref = next(t for t in load_session(simulated_recording).trials if t.index == last_ok.index)
     np.testing.assert_array_equal(last_ok.theta, ref.theta)
+    assert not s2.trials[-1].complete and all(t.complete for t in s2.trials[:-1])  # cut by the "kill"
     a = analyse_session(s2, window_s=2.0, n_replications=1)
-    assert a["n_trials"] == len(s2.trials) and "P" in a["conditions"]
+    assert a["n_trials"] == len(s2.trials) - 1 and a["n_incomplete_trials"] == 1
+    assert "P" in a["conditions"]
 
 
 def test_cli_folder_of_sessions_is_groups(simulated_recording, tmp_path, capsys):
