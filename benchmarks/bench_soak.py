@@ -83,7 +83,7 @@ def analyse(path: Path, n: int, trial_s: float, hz: float) -> dict:
     expected_span = sum(last_seq[p] - first_seq[p] + 1 for p in last_seq)
     received = sum(got.values())
     trial_len = (t_trial[1] - t_trial[0]) / 1e9 if len(t_trial) == 2 else float("nan")
-    return {"participants_seen": len(got), "hand_received": received,
+    return {"participants_seen": len(got), "hand_received": received, "hand_sent_span": expected_span,
             "hand_lost_in_transport": expected_span - received, "hand_rejected": rejected,
             "nominal_samples": int(n * hz * trial_s), "missed_deadlines": missed_max,
             "ticks_in_trial": ticks_trial, "nominal_ticks": int(hz * trial_s),
@@ -96,6 +96,7 @@ def main(argv=None) -> int:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--avatar", choices=("ca", "naive", "none"), default="ca")
     ap.add_argument("--graph", default="ring")
+    ap.add_argument("--policy", default=None, help="CA policy (default: the bundled ca_dqn.pt, else ca_dqn_paper.pt)")
     ap.add_argument("--per-process", type=int, default=100)
     ap.add_argument("--record", default=None, help="recording folder (default: a temporary one, deleted)")
     ap.add_argument("--keep", action="store_true", help="keep the recording")
@@ -104,6 +105,16 @@ def main(argv=None) -> int:
     from chronos_py.wire.zconfig import free_tcp_port
 
     n, trial_s, hz = args.participants, args.minutes * 60.0, 40.0
+    policy = args.policy
+    if args.avatar == "ca" and policy is None:
+        from chronos_py.resources import find
+
+        for name in ("ca_dqn.pt", "ca_dqn_paper.pt"):
+            try:
+                policy = str(find("policies", name))
+                break
+            except FileNotFoundError:
+                continue
     tmp = None
     if args.record:
         rec_dir = Path(args.record)
@@ -115,7 +126,7 @@ def main(argv=None) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     server = subprocess.Popen(
         [str(BIN / "chronos-server"), "--participants", str(n), "--graph", args.graph,
-         "--avatar", args.avatar, "--countdown", "1", "--duration", str(trial_s), "--wait-timeout", "120",
+         "--avatar", args.avatar, *(["--policy", policy] if policy else []), "--countdown", "1", "--duration", str(trial_s), "--wait-timeout", "120",
          "--session", "soak", "--record", str(rec_dir), "--listen", ep, "--no-multicast-scouting"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
     line = server.stdout.readline()
@@ -127,7 +138,10 @@ def main(argv=None) -> int:
         hi = min(n, lo + args.per_process - 1)
         synths.append(subprocess.Popen(
             [str(BIN / "chronos-synth"), "--participants", f"{lo}-{hi}", "--session", "soak",
-             "--connect", ep, "--no-multicast-scouting", "--seed", str(lo)],
+             "--connect", ep, "--no-multicast-scouting", "--seed", str(lo),
+             # the router opens only after the policy is loaded: keep retrying for up to 2 min
+             "--cfg", "connect/timeout_ms:120000",
+             "--cfg", "connect/retry:{period_init_ms:250,period_max_ms:1000,period_increase_factor:2}"],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True))
 
     out_lines: list[str] = []
@@ -139,6 +153,7 @@ def main(argv=None) -> int:
     threading.Thread(target=pump, daemon=True).start()
     samples: list[tuple[float, int]] = []      # (seconds since start, rss)
     t0 = time.monotonic()
+    load_start = os.getloadavg()
     try:
         while server.poll() is None:
             r = rss_bytes(server.pid)
@@ -159,7 +174,11 @@ def main(argv=None) -> int:
             except subprocess.TimeoutExpired:
                 p.kill()
     wall = time.monotonic() - t0
+    load_end = os.getloadavg()
     err = server.stderr.read()
+    for p in synths:
+        if p.returncode not in (0, None, -signal.SIGTERM):
+            print(f"synthetic humans exited {p.returncode}: {p.stderr.read()[-1000:]}", file=sys.stderr)
     files = sorted(rec_dir.glob("*.mcap"))
     if server.returncode != 0 or not files:
         print(f"server exited {server.returncode}: {err[-2000:]}", file=sys.stderr)
@@ -181,14 +200,17 @@ def main(argv=None) -> int:
         slope = float("nan")
     res.update({
         "participants": n, "minutes": args.minutes, "avatar": args.avatar, "graph": args.graph,
+        "policy": Path(policy).name if policy else None,
         "wall_s": wall, "rss_start_mib": trial_samples[0][1] / 2**20 if trial_samples else None,
         "rss_1min_mib": rss_1min / 2**20, "rss_end_mib": rss_end / 2**20,
         "rss_growth_ratio": (rss_end / rss_1min) if rss_1min else None, "rss_slope_mib_per_min": slope,
         "recording_bytes": size, "recording_mib_per_min": size / 2**20 / args.minutes,
+        "loadavg_start": load_start, "loadavg_end": load_end, "cpus": os.cpu_count(),
         "server_summary": next((ln.strip() for ln in reversed(out_lines) if "missed_deadlines" in ln), ""),
     })
     nom = res["nominal_samples"]
-    print(f"soak: {n} participants, {args.avatar} avatar, {args.graph}, {args.minutes:g} min of trial "
+    print(f"soak: {n} participants, {args.avatar} avatar"
+          + (f" ({Path(policy).name})" if policy else "") + f", {args.graph}, {args.minutes:g} min of trial "
           f"({wall:.0f} s wall)")
     print(f"  missed ticks      {res['missed_deadlines']} of {res['nominal_ticks']} nominal "
           f"({res['missed_deadlines'] / max(1, res['nominal_ticks']):.2%}); ticks recorded in trial "
@@ -196,10 +218,13 @@ def main(argv=None) -> int:
     print(f"  hand samples      received {res['hand_received']} of {nom} nominal "
           f"(ratio {res['hand_received'] / max(1, nom):.4f}); lost in transport "
           f"{res['hand_lost_in_transport']} ({res['hand_lost_in_transport'] / max(1, nom):.4%}); "
-          f"rejected {res['hand_rejected']}")
+          f"rejected {res['hand_rejected']}; never sent (the load generator fell behind its 40 Hz) "
+          f"{nom - res['hand_sent_span']}")
     print(f"  server RSS        {res['rss_1min_mib']:.1f} MiB after 1 min -> {res['rss_end_mib']:.1f} MiB at the end "
           f"(ratio {res['rss_growth_ratio'] or float('nan'):.3f}; slope {slope:+.2f} MiB/min)")
     print(f"  recording         {size / 2**20:.1f} MiB ({res['recording_mib_per_min']:.2f} MiB/min)")
+    print(f"  machine           {os.cpu_count()} CPUs; load average (1/5/15 min) at start "
+          f"{'/'.join(f'{x:.1f}' for x in load_start)}, at end {'/'.join(f'{x:.1f}' for x in load_end)}")
     print(f"  server            {res['server_summary']}")
     if args.json:
         print(json.dumps(res))
