@@ -294,7 +294,7 @@ class SynthRunner:
         s = self.session_id
         try:
             for pid in self.humans:
-                self._pubs[pid] = self._z.declare_publisher(keys.hand(s, pid), express=True)
+                self._pubs[pid] = self._z.declare_publisher(keys.hand(s, pid))
                 self._subs.append(self._z.declare_subscriber(keys.view(s, pid), self._on_view))
                 self._subs.append(self._z.declare_subscriber(keys.prompt(s, pid), self._on_prompt))
                 self._subs.append(self._z.declare_subscriber(keys.ack(s, pid), self._on_ack))

@@ -415,7 +415,8 @@ class Coordinator:
             "proc_p50_ns": pct(proc, 50), "proc_p99_ns": pct(proc, 99),
             "wait_p50_ns": pct(wait, 50), "wait_p99_ns": pct(wait, 99),
             "accepted": self.gate.accepted, "rejected": dict(self.gate.counts),
-            "sink_errors": self._sink.errors, **{k: v for k, v in self.counts.items()},
+            "sink_errors": self._sink.errors, "sink_backlog": self._sink.q.qsize(),
+            **{k: v for k, v in self.counts.items()},
         }
 
     # ------------------------------------------------------------------ zenoh callbacks (never block)
