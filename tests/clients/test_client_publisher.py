@@ -22,10 +22,14 @@ def test_publishes_40hz_with_consecutive_seq_and_no_drift():
     # Rate from the sampling instants: (n - 1) intervals over the span.
     rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9)
     assert rate == pytest.approx(40.0, rel=0.01)
-    # Absolute deadlines: sample k is at t0 + k * 25 ms (+ wake-up lateness), never accumulating.
+    # Absolute deadlines: sample k is at t0 + k * 25 ms (+ wake-up lateness), never accumulating:
+    # the lateness of the second half is not larger than that of the first (lower quantiles: the
+    # wake-ups the machine's load did not delay). A relative sleep would add ~0.1-1 ms per sample.
     k = np.arange(len(t))
     lateness = (t - t[0]) - k * 25_000_000
-    assert lateness.max() - lateness.min() < 12_000_000  # no drift over ~64 samples (loaded CI box)
+    half = len(t) // 2
+    drift = np.percentile(lateness[half:], 20) - np.percentile(lateness[:half], 20)
+    assert abs(drift) < 3_000_000, lateness
     assert all(g[2] == pytest.approx(g[1] * 1e-12) for g in got)  # x sampled at the instant sent
 
 

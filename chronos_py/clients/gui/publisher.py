@@ -36,7 +36,7 @@ class FixedRatePublisher:
 
     def __init__(self, sample: Callable[[int], float], send: Callable[[int, int, float], None],
                  rate_hz: float = PUBLISH_RATE_HZ, clock_ns: Callable[[], int] = time.monotonic_ns,
-                 first_seq: int = 0, max_catchup: int = 4,
+                 first_seq: int = 0, max_catchup: int = 8,
                  align: Callable[[int], int] | None = None):
         if not rate_hz > 0:
             raise ValueError(f"rate_hz must be > 0, got {rate_hz}")
