@@ -14,7 +14,8 @@ random-walk drift plus per-step Gaussian jitter; all phases advance by forward E
 perceiving the others (the avatar included) ``delay_i`` steps late. The reward is computed on the
 new phases (paper: r_tot^2; ``mix2`` = |w e^{i theta_a~} + (1 - w) q_net|^2 rewards the humans'
 coherence and the avatar's alignment with their mean phase *as the humans perceive the avatar*,
-i.e. delayed by their reaction delay). Episodes last ``episode_seconds``; they end by *truncation* (a time
+i.e. delayed by their reaction delay; ``align`` = r_net^2 - beta |arg(e^{i theta_a~} / q_net)| / pi
+penalizes that misalignment linearly). Episodes last ``episode_seconds``; they end by *truncation* (a time
 limit), never termination.
 
 Groups of different sizes share one batch by padding to the largest size: absent humans have no
@@ -43,7 +44,7 @@ from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_ste
 
 from .kinds import KIND_HISTORY, KIND_PAPER, HistoryFeatures
 
-REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2")
+REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2", "align")
 GRAPH_KINDS: tuple[str, ...] = ("complete", "ring", "path", "star")
 
 Range = tuple[float, float]
@@ -69,14 +70,16 @@ class EnvConfig:
     coupling: Range = (1.25, 1.25)                # c, drawn per episode (log-uniform)
     normalization: str = "none"                   # none | group_size (c/N) | degree (c/deg)
     omega_ranges: tuple[Range, ...] = ((3.4, 4.6),)  # one range drawn per episode, omega_i ~ U[range]
+    omega_center: Range | None = None             # if set: omega_i ~ m + U[-h, h], m ~ U[omega_center],
+    omega_spread: Range = (0.6, 0.6)              #   h ~ U[omega_spread] per episode (overrides ranges)
     omega_jitter_std: Range = (0.0, 0.0)          # per-step Gaussian jitter sigma (rad/s), per episode
     omega_drift_std: Range = (0.0, 0.0)           # random-walk drift of the means (rad/s per sqrt(s))
     theta0: Range = (np.pi / 4, 3 * np.pi / 4)    # theta_i(0) ~ U[range] per human
     avatar_theta0: Range | None = None            # None: drawn like the humans'
     omega_a0: Range = (0.0, 0.0)
     omega_bounds: tuple[float, float] = (-15.0, 15.0)
-    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net | mix2
-    reward_avatar_weight: float = 0.5             # w of the mix2 reward
+    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net | mix2 | align
+    reward_avatar_weight: float = 0.5             # w of the mix2 reward, beta of the align reward
     observation: str = "true"                     # true phases | "estimated" (Algorithm 1 on x = A cos theta)
     estimated_fraction: float = 1.0               # with "estimated": share of episodes that use it
     position_amplitude: Range = (1.0, 1.0)        # per-human A for the estimated observation
@@ -92,6 +95,9 @@ class EnvConfig:
             object.__setattr__(self, f, _range(getattr(self, f), f))
         if self.avatar_theta0 is not None:
             object.__setattr__(self, "avatar_theta0", _range(self.avatar_theta0, "avatar_theta0"))
+        if self.omega_center is not None:
+            object.__setattr__(self, "omega_center", _range(self.omega_center, "omega_center"))
+        object.__setattr__(self, "omega_spread", _range(self.omega_spread, "omega_spread"))
         n = self.n_humans
         n = (int(n), int(n)) if isinstance(n, (int, float)) else tuple(int(x) for x in n)
         if not 1 <= n[0] <= n[1]:
@@ -192,8 +198,13 @@ class VecAvatarEnv:
         self.c = np.zeros(B)
         for b in range(B):
             self._draw_graph(b, int(self.n_h[b]))
-        rr = np.array(cfg.omega_ranges)[rng.integers(len(cfg.omega_ranges), size=B)]  # (B, 2)
-        self.omega_mean = rng.uniform(rr[:, :1], rr[:, 1:], size=(B, self.n_max))
+        if cfg.omega_center is None:
+            rr = np.array(cfg.omega_ranges)[rng.integers(len(cfg.omega_ranges), size=B)]  # (B, 2)
+            self.omega_mean = rng.uniform(rr[:, :1], rr[:, 1:], size=(B, self.n_max))
+        else:
+            m = rng.uniform(*cfg.omega_center, size=(B, 1))
+            h = rng.uniform(*cfg.omega_spread, size=(B, 1))
+            self.omega_mean = m + h * rng.uniform(-1.0, 1.0, size=(B, self.n_max))
         self.jitter = rng.uniform(*cfg.omega_jitter_std, size=(B, 1))
         self.drift = rng.uniform(*cfg.omega_drift_std, size=(B, 1))
         theta = rng.uniform(*cfg.theta0, size=(B, n))
@@ -254,9 +265,10 @@ class VecAvatarEnv:
         r_net, r_tot = self._order()
         return {"r_net": r_net, "r_tot": r_tot, "omega_a": self.omega_a.copy(), "k": self.k}
 
-    def _mix2(self) -> np.ndarray:
+    def _mix2(self, align: bool = False) -> np.ndarray:
         """|w e^{i theta_a~} + (1 - w) q_net|^2: theta_a~ the avatar's phase as each human
-        perceives it (``delay_i`` steps late), averaged over the humans; q_net their phasor."""
+        perceives it (``delay_i`` steps late), averaged over the humans; q_net their phasor.
+        ``align``: r_net^2 - beta |arg(e^{i theta_a~} / q_net)| / pi instead (beta = w)."""
         z = np.exp(1j * self.theta[:, :-1]) * self.active
         q_net = z.sum(1) / self.n_h
         if self._theta_hist is None:
@@ -266,6 +278,9 @@ class VecAvatarEnv:
             seen_a = self._theta_hist[idx, np.arange(self.B)[:, None], -1]
             za = (np.exp(1j * seen_a) * self.active).sum(1) / self.n_h
         w = self.cfg.reward_avatar_weight
+        if align:
+            lag = np.abs(np.angle(za * np.conj(q_net)))
+            return np.abs(q_net) ** 2 - w * lag / np.pi
         return np.abs(w * za + (1 - w) * q_net) ** 2
 
     # --- dynamics ---------------------------------------------------------------------------
@@ -302,8 +317,8 @@ class VecAvatarEnv:
             self._update_estimate()
         obs = self._observe()
         info = self._info()
-        if cfg.reward == "mix2":
-            reward = self._mix2()
+        if cfg.reward in ("mix2", "align"):
+            reward = self._mix2(align=cfg.reward == "align")
         else:
             reward = {"r_tot2": info["r_tot"] ** 2, "r_net2": info["r_net"] ** 2,
                       "r_tot": info["r_tot"], "r_net": info["r_net"]}[cfg.reward]

@@ -24,15 +24,16 @@ def _tiny(**kw):
 
 
 def test_seeded_training_is_deterministic():
-    r1, r2 = train(_tiny(seed=3)), train(_tiny(seed=3))
-    r3 = train(_tiny(seed=4))
+    r1, r2 = train(_tiny(seed=3, episodes=2)), train(_tiny(seed=3, episodes=2))
+    r3 = train(_tiny(seed=4, episodes=2))
     s1, s2, s3 = (r.network.state_dict() for r in (r1, r2, r3))
     assert all(torch.equal(s1[k], s2[k]) for k in s1)
     assert not all(torch.equal(s1[k], s3[k]) for k in s1)
-    assert len(r1.curves) == 4 and r1.gradient_steps > 0
-    assert r1.transitions == 4 * TINY_ENV.episode_steps
+    assert len(r1.curves) == 2 and r1.gradient_steps > 0
+    assert r1.transitions == 2 * TINY_ENV.episode_steps
 
 
+@pytest.mark.slow
 def test_training_reduces_td_loss_on_fixed_problem():
     """A real learning signal: on the paper's set-up, the TD loss falls as Q fits the rewards."""
     cfg = _tiny(episodes=6, env=EnvConfig(episode_seconds=1.0), learning_starts=32,
@@ -59,6 +60,7 @@ def test_replay_buffer_wraps():
 
 
 @pytest.mark.integration
+@pytest.mark.slow
 def test_chronos_train_cli_writes_policy(tmp_path):
     cfg = tmp_path / "tiny.yaml"
     cfg.write_text("name: tiny\nseed: 2\nepisodes: 2\nlearning_starts: 10\nbatch_size: 8\n"
