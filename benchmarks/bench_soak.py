@@ -50,43 +50,51 @@ def rss_bytes(pid: int) -> int | None:
 
 
 def analyse(path: Path, n: int, trial_s: float, hz: float) -> dict:
-    """Missed ticks, dropped/rejected samples from the recording (one streaming pass)."""
+    """Missed ticks, dropped/rejected samples within the trial, from the recording (one pass)."""
+    from array import array
+
     from chronos_py.recording.reader import RecordingReader
 
     reader = RecordingReader(path, typed=False)
-    last_seq: dict[int, int] = {}
-    first_seq: dict[int, int] = {}
-    got: dict[int, int] = {}
-    rejected = 0
-    missed_max = 0
+    pid_a, seq_a, t_a = array("q"), array("q"), array("q")
+    rej_t = array("q")
+    missed_t, missed_v = array("q"), array("q")
     ticks_trial = 0
-    t_trial: list[int] = []
+    t_first = t_last = None
     for m in reader.messages(["/hand", "/rejected", "/tick_stats", "/phases"]):
         msg = m.message
         if m.topic == "/hand":
-            p, s = msg["participant"], msg["seq"]
-            first_seq.setdefault(p, s)
-            last_seq[p] = s
-            got[p] = got.get(p, 0) + 1
+            pid_a.append(msg["participant"])
+            seq_a.append(msg["seq"])
+            t_a.append(m.log_time_ns)
         elif m.topic == "/rejected":
-            rejected += 1
+            rej_t.append(m.log_time_ns)
         elif m.topic == "/tick_stats":
-            missed_max = max(missed_max, int(msg["missed_deadlines"]))
+            missed_t.append(m.log_time_ns)
+            missed_v.append(int(msg["missed_deadlines"]))
         elif m.topic == "/phases" and msg.get("state") == "trial":
             ticks_trial += 1
-            if not t_trial:
-                t_trial.append(m.log_time_ns)
-            elif len(t_trial) == 1:
-                t_trial.append(m.log_time_ns)
-            else:
-                t_trial[1] = m.log_time_ns
-    expected_span = sum(last_seq[p] - first_seq[p] + 1 for p in last_seq)
-    received = sum(got.values())
-    trial_len = (t_trial[1] - t_trial[0]) / 1e9 if len(t_trial) == 2 else float("nan")
-    return {"participants_seen": len(got), "hand_received": received, "hand_sent_span": expected_span,
-            "hand_lost_in_transport": expected_span - received, "hand_rejected": rejected,
-            "nominal_samples": int(n * hz * trial_s), "missed_deadlines": missed_max,
-            "ticks_in_trial": ticks_trial, "nominal_ticks": int(hz * trial_s),
+            t_first = m.log_time_ns if t_first is None else t_first
+            t_last = m.log_time_ns
+    pid, seq, t = np.frombuffer(pid_a, np.int64), np.frombuffer(seq_a, np.int64), np.frombuffer(t_a, np.int64)
+    if t_first is None:
+        t_first = t_last = 0
+    inside = (t >= t_first) & (t <= t_last)
+    received = int(inside.sum())
+    span = lost = 0
+    for p in np.unique(pid[inside]):
+        s = np.sort(seq[inside & (pid == p)])
+        span += int(s[-1] - s[0] + 1)
+        lost += int(s[-1] - s[0] + 1 - len(np.unique(s)))
+    rej = np.frombuffer(rej_t, np.int64)
+    mt, mv = np.frombuffer(missed_t, np.int64), np.frombuffer(missed_v, np.int64)
+    before = mv[mt < t_first].max() if (mt < t_first).any() else 0
+    missed_trial = int((mv.max() if len(mv) else 0) - before)    # cumulative counter, 1 Hz records
+    trial_len = (t_last - t_first) / 1e9
+    return {"participants_seen": int(len(np.unique(pid))), "hand_received": received, "hand_sent_span": span,
+            "hand_lost_in_transport": lost, "hand_rejected": int(((rej >= t_first) & (rej <= t_last)).sum()),
+            "nominal_samples": int(round(n * hz * trial_len)), "missed_deadlines": missed_trial,
+            "ticks_in_trial": ticks_trial, "nominal_ticks": int(round(hz * trial_len)),
             "trial_seconds_recorded": trial_len}
 
 
