@@ -1,4 +1,4 @@
-"""nice python benchmarks/bench_soak.py --participants 100 --minutes 10 --record /tmp/soak
+"""nice python benchmarks/bench_soak.py --participants 100 --minutes 10 --realtime
 
 Soak: one long free session of the real ``chronos-server`` (embedded router, 40 Hz coordinator,
 MCAP recording, CA avatar attached to everybody, ring graph) with N synthetic humans
@@ -106,6 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--graph", default="ring")
     ap.add_argument("--policy", default=None, help="CA policy (default: the bundled ca_dqn.pt, else ca_dqn_paper.pt)")
     ap.add_argument("--per-process", type=int, default=100)
+    ap.add_argument("--realtime", action="store_true", help="the server's tick thread runs SCHED_FIFO (root)")
     ap.add_argument("--record", default=None, help="recording folder (default: a temporary one, deleted)")
     ap.add_argument("--keep", action="store_true", help="keep the recording")
     ap.add_argument("--json", action="store_true")
@@ -135,7 +136,8 @@ def main(argv=None) -> int:
     server = subprocess.Popen(
         [str(BIN / "chronos-server"), "--participants", str(n), "--graph", args.graph,
          "--avatar", args.avatar, *(["--policy", policy] if policy else []), "--countdown", "1", "--duration", str(trial_s), "--wait-timeout", "120",
-         "--session", "soak", "--record", str(rec_dir), "--listen", ep, "--no-multicast-scouting"],
+         "--session", "soak", "--record", str(rec_dir), "--listen", ep, "--no-multicast-scouting",
+         *(["--realtime"] if args.realtime else [])],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True)
     line = server.stdout.readline()
     if not line.startswith("LISTENING"):
@@ -208,7 +210,7 @@ def main(argv=None) -> int:
         slope = float("nan")
     res.update({
         "participants": n, "minutes": args.minutes, "avatar": args.avatar, "graph": args.graph,
-        "policy": Path(policy).name if policy else None,
+        "policy": Path(policy).name if policy else None, "realtime": args.realtime,
         "wall_s": wall, "rss_start_mib": trial_samples[0][1] / 2**20 if trial_samples else None,
         "rss_1min_mib": rss_1min / 2**20, "rss_end_mib": rss_end / 2**20,
         "rss_growth_ratio": (rss_end / rss_1min) if rss_1min else None, "rss_slope_mib_per_min": slope,
@@ -218,7 +220,7 @@ def main(argv=None) -> int:
     })
     nom = res["nominal_samples"]
     print(f"soak: {n} participants, {args.avatar} avatar"
-          + (f" ({Path(policy).name})" if policy else "") + f", {args.graph}, {args.minutes:g} min of trial "
+          + (f" ({Path(policy).name})" if policy else "") + f", {args.graph}{', realtime tick' if args.realtime else ''}, {args.minutes:g} min of trial "
           f"({wall:.0f} s wall)")
     print(f"  missed ticks      {res['missed_deadlines']} of {res['nominal_ticks']} nominal "
           f"({res['missed_deadlines'] / max(1, res['nominal_ticks']):.2%}); ticks recorded in trial "
