@@ -217,17 +217,23 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
     trial_events: list[dict] = []
     want = [T_TRIAL_CONFIG, T_PHASES, T_AVATAR, T_HAND, T_VIEW, T_CONTROL, T_QUESTIONNAIRE,
             T_SOLO, T_TRIAL, T_STATE]
+    bad: dict[str, int] = {}
+    first_bad: dict[str, str] = {}
     for m in rec.messages(topics=want):
-        d = _as_dict(m.message)
         t = m.topic
+        try:
+            d = _as_dict(m.message)
+            _check_record(t, d)
+        except (KeyError, TypeError, ValueError) as exc:
+            # a malformed record is skipped, counted and named once; the rest is analysed
+            bad[t] = bad.get(t, 0) + 1
+            first_bad.setdefault(t, f"log time {m.log_time_ns}: {type(exc).__name__}: {exc}")
+            continue
         if t == T_PHASES:
             phases.append(d)
         elif t == T_HAND:
-            try:
-                hands.setdefault(int(d["participant"]), []).append(
-                    (int(m.log_time_ns), int(d.get("client_time_ns") or 0), float(d["x"])))
-            except (KeyError, TypeError, ValueError):
-                pass
+            hands.setdefault(int(d["participant"]), []).append(
+                (int(m.log_time_ns), int(d.get("client_time_ns") or 0), float(d["x"])))
         elif t == T_AVATAR:
             avatar_by_tick[int(d["tick"])] = d
         elif t == T_VIEW:
@@ -248,6 +254,10 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
                 solo_rec[int(p)] = float(w)
         elif t == T_TRIAL:
             trial_events.append(d)
+
+    for t, k in bad.items():
+        notes.append(f"{k} malformed {t} record(s) skipped (first: {first_bad[t]})")
+        log.warning("%s: %d malformed %s record(s) skipped (first: %s)", path, k, t, first_bad[t])
 
     # The runner's trial events carry its TrialSetup (avatar details the TrialConfig lacks).
     for ev in trial_events:
@@ -403,6 +413,28 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
                        trials=trials, answers=answers, solo_frequency_recorded=solo_rec,
                        truncated=rec.truncated, truncation_reason=rec.truncation_reason, dt=dt,
                        notes=notes)
+
+
+def _check_record(topic: str, d: dict) -> None:
+    """Raise KeyError/TypeError/ValueError if a record lacks what the analysis reads from it."""
+    if "_undecodable" in d:
+        raise ValueError("not JSON")
+    if topic == T_PHASES:
+        int(d["tick"]), int(d["server_time_ns"])
+        n = len(d["participants"])
+        for k in ("x", "theta"):
+            if len(d[k]) != n:
+                raise ValueError(f"{k} has {len(d[k])} entries for {n} participants")
+        [int(p) for p in d["participants"]]
+        [float(v) if v is not None else 0.0 for v in d["x"] + d["theta"]]
+    elif topic == T_HAND:
+        int(d["participant"]), float(d["x"]), int(d.get("client_time_ns") or 0)
+    elif topic == T_AVATAR:
+        int(d["tick"])
+    elif topic == T_TRIAL_CONFIG:
+        if d.get("trial_index") is not None:
+            int(d["trial_index"])
+            [int(p) for p in d["participants"]]
 
 
 def _num(v) -> float:

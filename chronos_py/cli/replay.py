@@ -60,6 +60,8 @@ def main(argv: list[str] | None = None) -> int:
         rec.disconnect()
     where = args.save or args.connect or "the spawned viewer"
     note = " (recording truncated: replayed up to its last complete chunk)" if stats.truncated else ""
+    if stats.skipped:
+        note += " (malformed records skipped: " + ", ".join(f"{k} {t}" for t, k in stats.skipped.items()) + ")"
     print(f"chronos-replay: {stats.ticks} ticks, {len(stats.trials)} trials, "
           f"{sum(stats.rows.values())} rows on {len(stats.rows)} entities -> {where}{note}")
     return 0

@@ -28,6 +28,7 @@ class ReplayStats:
     ticks: int = 0
     trials: list[int] = field(default_factory=list)
     truncated: bool = False
+    skipped: Counter = field(default_factory=Counter)  # topic -> malformed records skipped
 
 
 def _ts(ns: np.ndarray) -> np.ndarray:
@@ -113,6 +114,17 @@ def _dict(msg) -> dict:
     return msg if isinstance(msg, dict) else msg.model_dump()
 
 
+def _check(topic: str, d: dict) -> None:
+    from chronos_py.analysis.session import _check_record
+
+    _check_record(topic, d)
+    if topic == "/view":
+        int(d["participant"]), int(d["tick"]), int(d["server_time_ns"])
+        [(float(b["x"]), int(b["slot"])) for b in d.get("balls", [])]
+    elif topic == "/avatar":
+        int(d["server_time_ns"])
+
+
 def log_styles(rec, pids) -> None:
     """Static series styles (names, colours) so plots are labelled."""
     import rerun as rr
@@ -140,8 +152,13 @@ def replay_recording(path: str | Path, rec) -> ReplayStats:
     controls: list[tuple[int, str, int | None, dict]] = []
     texts: list[tuple[str, int, str, str, int | None]] = []
     for m in reader.messages():
-        d = _dict(m.message)
         t = m.topic
+        try:
+            d = _dict(m.message)
+            _check(t, d)
+        except (KeyError, TypeError, ValueError):
+            stats.skipped[t] += 1  # malformed: counted (and said by the CLI), the rest replayed
+            continue
         if t == "/phases":
             phases.append(d)
         elif t == "/avatar":

@@ -127,3 +127,46 @@ def test_cli_folder_of_sessions_is_groups(simulated_recording, tmp_path, capsys)
     report = (tmp_path / "out" / "report.md").read_text()
     assert "## Group `simulated`" in report and "## Group `second`" in report
     assert "| second |" in report  # the summary row of the second group
+
+
+def test_malformed_records_are_skipped_counted_and_named(simulated_recording, tmp_path):
+    """A recording whose /phases carries a few broken records (as a buggy writer might leave):
+    they are skipped and reported, everything else is analysed."""
+    import json as _json
+
+    from mcap.writer import Writer
+
+    from chronos_py.recording import RecordingReader
+
+    src = RecordingReader(simulated_recording, typed=False)
+    out = tmp_path / "with_bad.mcap"
+    with open(out, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("lab.Any", "jsonschema", b"{}")
+        chans: dict[str, int] = {}
+        w.add_metadata("session", {"session_id": "bad"})
+        for k, m in enumerate(src.messages()):
+            if m.topic not in chans:
+                chans[m.topic] = w.register_channel(m.topic, "json", sid)
+            data = m.message
+            if m.topic == "/phases" and k % 997 == 3:
+                data = {"tick": "not a number", "participants": [1]}  # broken
+            payload = b"{not json" if k and k % 1499 == 0 else _json.dumps(data).encode()
+            w.add_message(chans[m.topic], m.log_time_ns, payload, m.log_time_ns)
+        w.finish()
+    s = load_session(out)
+    assert any("malformed /phases" in n for n in s.notes)
+    assert len(s.trials) == 12  # nothing else lost
+    ref = load_session(simulated_recording)
+    assert sum(len(t.tick) for t in s.trials) > 0.97 * sum(len(t.tick) for t in ref.trials)
+    # the replay of the same file skips and says so too
+    from chronos_py.cli import replay
+
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert replay.main([str(out), "--save", str(tmp_path / "bad.rrd")]) == 0
+    assert "malformed records skipped" in buf.getvalue() and "/phases" in buf.getvalue()
