@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from chronos_py.analysis.coupling import CouplingSegment, estimate_coupling
 from chronos_py.core.graphs import ring, solo
@@ -106,3 +107,13 @@ def test_perception_lag_is_found_and_removes_the_bias():
     assert est.lag_s == pytest.approx(delay_s, abs=0.026)
     assert est.c == pytest.approx(c_true, rel=0.05)
     assert scan[0.0][0] < 0.95 * c_true  # ignoring the lag biases c low
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(shift=st.floats(-np.pi, np.pi), turns=st.lists(st.integers(-3, 3), min_size=5, max_size=5))
+def test_estimate_is_invariant_to_a_global_phase_shift_and_wrapping(trials, shift, turns):
+    base = estimate_coupling(_segments(trials[::2]), sim_dt=SIM_DT)
+    moved = [(th + shift + 2 * np.pi * np.array(turns), G) for th, G in trials[::2]]
+    est = estimate_coupling(_segments(moved, lambda th: np.angle(np.exp(1j * th))), sim_dt=SIM_DT)
+    assert est.c == pytest.approx(base.c, rel=1e-9, abs=1e-12)
+    assert est.omega == pytest.approx(base.omega, rel=1e-9)
