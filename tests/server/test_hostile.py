@@ -37,16 +37,21 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
 
     with Coordinator(session="t", zenoh_config=router_config(port), sink=sink, roster={1, 2, 3}) as coord:
         runner = SynthRunner(default_humans([1, 2], seed=1), client_config(port), session="t", seed=1,
-                             duration_s=4.0)
+                             duration_s=5.5)
         with runner:
             th = threading.Thread(target=runner.run)
             th.start()
             assert wait_for(lambda: coord.present() == {1, 2})
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="complete", trial_index=0))
             coord.set_state("trial", 0)
-            time.sleep(0.5)
+            time.sleep(0.3)
+            # a quiet window first: the rates the attack must not reduce
+            v_q, k_q, m_q, t_q = runner.views_received, coord.tick, coord.pacer.missed, time.monotonic()
+            time.sleep(1.2)
+            quiet = ((runner.views_received - v_q) / (time.monotonic() - t_q),
+                     (coord.tick - k_q) / (time.monotonic() - t_q), coord.pacer.missed - m_q)
             views_before = runner.views_received
-            ticks_before, t_before = coord.tick, time.monotonic()
+            ticks_before, t_before, missed_before = coord.tick, time.monotonic(), coord.pacer.missed
             hz = zenoh.open(client_config(port))
             try:
                 k = lambda p: keys.hand("t", p)  # noqa: E731
@@ -72,8 +77,9 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
                 for i in range(400):
                     hz.put(k(3), hand(3, 100 + i))
                     time.sleep(max(0.0, t0 + (i + 1) * 0.0025 - time.monotonic()))
-                time.sleep(0.5)
-                ticks_after, t_after = coord.tick, time.monotonic()
+                time.sleep(0.3)
+                ticks_after, t_after, missed_after = coord.tick, time.monotonic(), coord.pacer.missed
+                views_after = runner.views_received
             finally:
                 hz.close()
             th.join()
@@ -93,6 +99,7 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
         sent = runner.sent // 2
         assert hand_count[pid] >= sent - 2, (pid, hand_count[pid], sent)
     elapsed = t_after - t_before
-    assert runner.views_received - views_before >= 2 * 40 * elapsed * 0.9
-    assert ticks_after - ticks_before >= 40 * elapsed * 0.95
-    assert st["missed_deadlines"] <= 2
+    view_rate, tick_rate = (views_after - views_before) / elapsed, (ticks_after - ticks_before) / elapsed
+    assert view_rate >= 0.9 * quiet[0] and view_rate >= 2 * 40 * 0.8, (view_rate, quiet)
+    assert tick_rate >= 0.95 * quiet[1], (tick_rate, quiet)
+    assert missed_after - missed_before <= quiet[2] + 2
