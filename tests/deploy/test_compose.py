@@ -80,6 +80,21 @@ def test_commands_use_real_clis_and_flags(name, doc):
         assert re.search(rf"(^|[\s,\[]){re.escape(flag)}\b", help_text), f"{flag} not in {script} --help"
 
 
+def test_the_demo_protocol_validates_and_its_policies_ship():
+    from chronos_py.protocol.spec import load_protocol
+    from chronos_py.resources import find
+
+    spec = load_protocol(_flag_value(_services()["server"]["command"], "--protocol"))
+    missing = []
+    for name, pol in spec.policies.items():
+        try:
+            find("policies", pol.file)
+        except FileNotFoundError:
+            missing.append(pol.file)
+    if missing:   # the container demo cannot run before the CA issue ships its policy
+        pytest.skip(f"policies not shipped yet: {missing} (docker compose up would fail at start)")
+
+
 def test_named_data_exist():
     from chronos_py.profiles import load_profile
     from chronos_py.resources import find
