@@ -131,6 +131,8 @@ def test_server_killed_mid_trial_and_resumed_participants_reconnect_by_themselve
         procs.append(server2)
         out, err = server2.communicate(timeout=90)
         assert server2.returncode == 0, out + err
+        for p in synths:       # they end on the resumed session's "end" event
+            p.wait(timeout=20)
     finally:
         stop_all(procs)
     old = read_recording(fixed)
