@@ -138,3 +138,14 @@ def test_unknown_file_says_what_is_bundled(tmp_path):
     p.write_text(GOOD.replace("seed: 1", "seed: true"))
     with pytest.raises(ProtocolError, match=re.escape(f"{p}:4: seed:")):
         load_protocol(p)
+
+
+def test_module_cli_checks_a_file_and_prints_the_schedule(tmp_path, capsys):
+    from chronos_py.protocol.__main__ import main
+    assert main(["five_conditions.yaml"]) == 0
+    out = capsys.readouterr().out
+    assert "30 trials" in out and out.count("Solo") == 5 and "replacing the closest" in out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(GOOD.replace("seed: 1", "seed: 1\nsede: 2"))
+    assert main([str(bad)]) == 2
+    assert f"{bad}:5: sede: unknown key" in capsys.readouterr().err
