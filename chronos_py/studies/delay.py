@@ -7,7 +7,8 @@ omega_i(k) ~ N(mean_i, sigma^2), theta(0) = pi/2, T = 300 s, 5 repetitions) with
 perceiving the others and the avatar tau seconds late (tau in {0, 0.1, 0.2, 0.3} s) while the
 avatar sees current phases. Conditions: no avatar, every CA (the ``--policy``, each shipped policy,
 the reference weights when given), the naive avatar and the best fixed frequency (a sweep, chosen
-afterwards). One batch per (group, tau) holds every avatar condition.
+afterwards). Per group, one batch holds every avatar condition at every tau (and one the
+no-avatar runs); repetition r sees the same noise everywhere (common random numbers).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from chronos_py.profiles import LITERATURE_GROUPS, load_profile
 
 from . import common
 from .common import fmt_pct, md_table, pct
-from .runner import best_fixed, ca_conditions, fixed_condition, mean_std, run_group
+from .runner import best_fixed, ca_conditions, fixed_condition, mean_std, run_group_delays
 
 NAME = "delay"
 # Issue 10's numbers (authors' CA, group 1, sigma = 0.3, T = 300 s): a yardstick.
@@ -61,11 +62,11 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
     for gi, g in enumerate(groups):
         prof = load_profile(g)
         results[g] = {}
-        for tau in sz["taus"]:
-            conds = ca_conditions(avatars) + ca_conditions([common.naive_avatar()]) + [
-                fixed_condition(sz["omegas"])]
-            run = run_group(prof, conds, sz["reps"], sz["T"], seed + 1000 * gi, jitter_std=jitter_std,
-                            delay_s=tau, desc=f"{g} tau={tau}", progress=progress)
+        conds = ca_conditions(avatars) + ca_conditions([common.naive_avatar()]) + [
+            fixed_condition(sz["omegas"])]
+        runs = run_group_delays(prof, conds, sz["reps"], sz["T"], seed + 1000 * gi, sz["taus"],
+                                jitter_std=jitter_std, desc=g, progress=progress)
+        for tau, run in runs.items():
             res = {"none": dict(zip(("mean", "std"), mean_std(run.baseline.r_net)))}
             for lab in labels:
                 res[lab] = dict(zip(("mean", "std"), mean_std(run.conditions[lab].r_net)))

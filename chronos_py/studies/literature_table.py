@@ -176,7 +176,7 @@ def _summary(results, ca_labels, settings) -> str:
         hdr2 = ["⟨r_net⟩", "none"] + ca_labels + ["naive", "best fixed"]
         lines += [md_table(hdr2, [["ours"] + [base["r_net"]] + [c[lab]["r_net"] for lab in ca_labels]
                                   + [c["naive"]["r_net"], c["best fixed"]["r_net"]],
-                                  ["CA issue (authors' CA)", None, y["paper CA"]] + [None] * (len(ca_labels) - 1)
+                                  ["issue 3 (paper's CA, naive, best fixed)", None, y["paper CA"]] + [None] * (len(ca_labels) - 1)
                                   + [y["naive"], y["best fixed"]]]), ""]
     return "\n".join(lines) + "\n"
 

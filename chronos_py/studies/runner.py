@@ -183,3 +183,71 @@ def mean_std(x: np.ndarray) -> tuple[float, float]:
 
 def isfinite(x) -> bool:
     return x is not None and math.isfinite(x)
+
+
+def run_group_delays(profile: Profile, conditions: list[Condition], reps: int, T: float, seed: int,
+                     taus, jitter_std: float | None = None, dt: float = DT, desc: str = "",
+                     progress: bool = True) -> dict[float, GroupRun]:
+    """:func:`run_group` for every reaction delay in ``taus`` (s) at once: one batch without avatar
+    and one with every condition, each row with its own delay (the same human delay for everyone
+    in a row). Rows of one condition stay together, so each policy runs once per step on all its
+    rows. Repetition r sees the same noise in every condition and at every delay, so the results
+    equal separate :func:`run_group` calls with ``delay_s = tau``."""
+    taus = [float(t) for t in taus]
+    L = len(taus)
+    n_steps = int(round(T / dt))
+    n = profile.n_humans
+    std = profile.frequency_jitter_std if jitter_std is None else float(jitter_std)
+    means = profile.mean_frequencies(np.random.default_rng(seed), reps)
+    tau_steps = np.array([int(round(t / dt)) for t in taus])
+
+    def noise(rows_rep, bar):
+        return SharedNoiseFrequencies(means[rows_rep], std, rows_rep, reps,
+                                      np.random.default_rng(seed + 1), bar)
+
+    # --- no avatar: rows (tau, rep)
+    rep0 = np.tile(np.arange(reps), L)
+    d0 = np.repeat(tau_steps, reps)[:, None] * np.ones((1, n), np.int64)
+    th0 = profile.initial_theta(np.random.default_rng(seed + 2), reps)[rep0]
+    bar = progress_bar(n_steps, f"{desc} none", progress)
+    try:
+        res0 = simulate_group(profile.coupling_matrix(avatar=False), th0, noise(rep0, bar), n_steps, dt,
+                              delay_steps=d0 if tau_steps.any() else None)
+    finally:
+        bar.close()
+    runs = {}
+    for li, t in enumerate(taus):
+        sl = slice(li * reps, (li + 1) * reps)
+        base = ConditionResult("none", "none", res0.mean_r_net[sl][None], res0.mean_r_tot[sl][None])
+        runs[t] = GroupRun(profile.name, reps, T, dt, None, base)
+    # --- avatars: rows (condition, tau, variant, rep)
+    parts, reps_idx, delay_rows, spans, start = [], [], [], [], 0
+    for cond in conditions:
+        rows = L * cond.n_variants * reps
+        if cond.kind == "fixed":
+            ctrl = RowFixedController(np.tile(np.repeat(cond.omegas, reps), L))
+        else:
+            ctrl = cond.avatar.make()
+        parts.append((ctrl, rows))
+        reps_idx.append(np.tile(np.arange(reps), L * cond.n_variants))
+        delay_rows.append(np.repeat(tau_steps, cond.n_variants * reps))
+        spans.append(slice(start, start + rows))
+        start += rows
+    reps_idx = np.concatenate(reps_idx)
+    dsteps = np.concatenate(delay_rows)[:, None] * np.ones((1, n), np.int64)
+    theta0 = profile.initial_theta(np.random.default_rng(seed + 2), reps, avatar=True)[reps_idx]
+    bar = progress_bar(n_steps, f"{desc} avatars (B={start})", progress)
+    try:
+        res = simulate_group(profile.coupling_matrix(avatar=True), theta0, noise(reps_idx, bar), n_steps,
+                             dt, MultiController(parts), avatar_observes=np.r_[np.ones(n, bool), False],
+                             delay_steps=dsteps if tau_steps.any() else None)
+    finally:
+        bar.close()
+    for cond, sp in zip(conditions, spans):
+        shape = (L, cond.n_variants, reps)
+        rn = res.mean_r_net[sp].reshape(shape)
+        rt = res.mean_r_tot[sp].reshape(shape)
+        for li, t in enumerate(taus):
+            runs[t].conditions[cond.label] = ConditionResult(cond.label, cond.kind, rn[li], rt[li],
+                                                             omegas=cond.omegas)
+    return runs

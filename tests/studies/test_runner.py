@@ -79,3 +79,17 @@ def test_reference_weights_loader(tmp_path):
     f.write_text(json.dumps(d))
     with pytest.raises(ValueError, match="l1..l3"):
         reference_avatar(f)
+
+
+def test_all_delays_in_one_batch_equal_separate_runs():
+    from chronos_py.studies.runner import run_group_delays
+
+    prof = load_profile("calabrese2022")
+    mk = lambda: ca_conditions([Avatar("ca", lambda: CAController(_q(1)))]) + [fixed_condition([3.0, 6.0])]  # noqa: E731
+    runs = run_group_delays(prof, mk(), 2, 3.0, 9, [0.0, 0.05, 0.2], progress=False)
+    for tau in (0.0, 0.05, 0.2):
+        one = run_group(prof, mk(), 2, 3.0, 9, delay_s=tau, progress=False)
+        np.testing.assert_allclose(runs[tau].baseline.r_net, one.baseline.r_net, atol=1e-6)
+        for lab in ("ca", "fixed"):
+            np.testing.assert_allclose(runs[tau].conditions[lab].r_net, one.conditions[lab].r_net, atol=1e-6)
+    assert not np.allclose(runs[0.0].baseline.r_net, runs[0.2].baseline.r_net)
