@@ -80,7 +80,7 @@ def run_study(out, quick: bool = False, c: float = 1.0, omega_mean: float = 4.0)
           md_table(["quantity", "paper", "ours", "difference"], [
               ["χ (rad)", "2 acos((−1+√33)/8) (no value given)", f"{chi:.6f}", "—"],
               ["ν", "sin χ + sin(χ/2) (no value given)", f"{nu:.6f}", "—"],
-              ["locked θ12 vs simulation (max |error|, rad)", "—", f"{err:.2e}", "—"],
+              ["locked θ12 vs simulation (max abs error, rad)", "—", f"{err:.2e}", "—"],
               ["both eigenvalues < 0 on (−χ, χ)", "yes (numerical inspection)",
                "yes" if np.all(ev[:, 1] < 0) else "NO", "—"],
           ]), "", "![theorem](theorem.png)", ""]
