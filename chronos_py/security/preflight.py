@@ -16,9 +16,11 @@ from pathlib import Path
 
 __all__ = ["PreflightError", "check_recording_dir", "DEFAULT_MIN_FREE_BYTES"]
 
-#: default free space required in the recording folder: 64 MiB. A 5-participant session records
-#: ~4 MB per minute of trial (docs/performance.md, soak), so this covers a ~15-minute session.
-DEFAULT_MIN_FREE_BYTES = 64 * 1024 * 1024
+#: default free space required in the recording folder: 256 MiB. A session records ~1.8 MiB per
+#: minute with 5 participants and ~22 MiB per minute with 100 (benchmarks/bench_soak.py,
+#: docs/performance.md), so this covers the 5-participant five-condition protocol (~30 min) several
+#: times over, and ~10 minutes of a 100-participant session.
+DEFAULT_MIN_FREE_BYTES = 256 * 1024 * 1024
 
 
 class PreflightError(RuntimeError):
