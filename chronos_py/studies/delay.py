@@ -139,11 +139,12 @@ def _figure(out, results, labels) -> None:
     fig, axes = plt.subplots(1, len(results), figsize=(4.0 * len(results), 3.3), squeeze=False)
     for ax, (g, r) in zip(axes[0], results.items()):
         taus = list(r)
+        ca_colors = dict(zip(labels[:-1], ["C3", "C1", "C4", "C5", "C6", "C7"]))
         for lab in ["none"] + labels + ["best fixed"]:
             m = np.array([r[t][lab]["mean"] for t in taus])
             s = np.array([r[t][lab]["std"] for t in taus])
             style = {"none": dict(color="gray"), "naive": dict(color="C0", ls=":"),
-                     "best fixed": dict(color="k", ls="--")}.get(lab, {})
+                     "best fixed": dict(color="k", ls="--")}.get(lab, dict(color=ca_colors.get(lab)))
             ax.errorbar(taus, m, yerr=s, marker="o", ms=3, capsize=2, label=lab, **style)
         ax.set_title(g, fontsize=9)
         ax.set_xlabel("τ (s)")
