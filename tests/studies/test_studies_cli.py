@@ -64,3 +64,17 @@ def test_bad_policy_is_a_clear_cli_error(tmp_path):
                            str(tmp_path), "--policy", str(tmp_path / "nope.pt")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "nope.pt" in proc.stderr
+
+
+@pytest.mark.integration
+def test_theorem_cli_writes_the_figure(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.sim", "theorem", "--json", "--omega1", "4.6",
+                           "--omega2", "3.4", "--c", "0.5", "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["locks"] is True
+    assert (tmp_path / "theorem.png").stat().st_size > 0
+    rows = list(csv.DictReader(open(tmp_path / "theorem_lock.csv")))
+    assert len(rows) == 25
+    for r in rows:
+        assert abs(float(r["theta12_theory"]) - float(r["theta12_simulated"])) < 1e-6
