@@ -50,21 +50,35 @@ class TrialMetrics:
         return asdict(self)
 
 
+def order_series(theta: np.ndarray, has_avatar: bool) -> tuple[np.ndarray, np.ndarray]:
+    """r_net(t), r_tot(t) (T,) over the nodes whose phase is known at t (NaN = a participant out
+    at that tick, as the server leaves out a stale one); NaN where no human is known."""
+    theta = np.asarray(theta, dtype=float)
+    known = np.isfinite(theta)
+    z = np.where(known, np.exp(1j * np.where(known, theta, 0.0)), 0.0)
+    h = humans_mask(theta.shape[1], has_avatar)
+    n_net = known[:, h].sum(axis=1)
+    n_tot = known.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rn = np.where(n_net > 0, np.abs(z[:, h].sum(axis=1)) / np.maximum(n_net, 1), np.nan)
+        rt = np.where(n_net > 0, np.abs(z.sum(axis=1)) / np.maximum(n_tot, 1), np.nan)
+    return np.clip(rn, 0.0, 1.0), np.clip(rt, 0.0, 1.0)
+
+
 def order_metrics(theta: np.ndarray, has_avatar: bool, dt: float,
                   window_s: float = DEFAULT_WINDOW_S) -> TrialMetrics:
     """Time averages of r and rho over a trial's phases ``theta`` (T, n), avatar last if any.
 
-    Ticks where a phase is missing (NaN) are left out of the averages.
+    A NaN phase leaves that node out of r at that tick; rho (a windowed index) uses the ticks
+    where every phase is known.
     """
     theta = np.asarray(theta, dtype=float)
-    ok = np.all(np.isfinite(theta), axis=1)
-    th = theta[ok]
-    if th.shape[0] == 0:
+    r_n, r_t = order_series(theta, has_avatar)
+    if not np.isfinite(r_n).any():
         nan = float("nan")
         return TrialMetrics(nan, nan, nan, nan)
-    mask = humans_mask(th.shape[1], has_avatar)
-    rn = float(order_parameter(th, mask).mean())
-    rt = float(order_parameter(th).mean())
+    rn, rt = float(np.nanmean(r_n)), float(np.nanmean(r_t))
+    th = theta[np.all(np.isfinite(theta), axis=1)]
     W = int(round(window_s / dt))
     if 1 <= W <= th.shape[0]:
         pn = float(rho_net(th, dt, window_s, has_avatar).mean())
@@ -74,8 +88,16 @@ def order_metrics(theta: np.ndarray, has_avatar: bool, dt: float,
     return TrialMetrics(rn, rt, pn, pt)
 
 
-def trial_phases(trial: TrialData, source: str) -> np.ndarray:
-    """The (T, n) phases of ``trial`` from ``source`` (recorded | alg1 | hilbert)."""
+def trial_phases(trial: TrialData, source: str, mask_stale: bool = True) -> np.ndarray:
+    """The (T, n) phases of ``trial`` from ``source`` (recorded | alg1 | hilbert); with
+    ``mask_stale`` NaN where the participant had sent nothing for STALE_AFTER_S (``trial.live``)."""
+    th = _phases(trial, source)
+    if mask_stale and not trial.live.all():
+        th = np.where(trial.live, th, np.nan)
+    return th
+
+
+def _phases(trial: TrialData, source: str) -> np.ndarray:
     if source == "recorded":
         return trial.theta
     if source == "alg1":
@@ -107,4 +129,5 @@ def online_means(trial: TrialData) -> tuple[float, float]:
 
 
 __all__ = ["SOURCES", "METRICS", "PAPER_METRIC", "paper_metric", "TrialMetrics", "order_metrics",
+           "order_series",
            "trial_phases", "trial_metrics", "online_means", "DEFAULT_WINDOW_S"]

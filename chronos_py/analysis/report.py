@@ -73,13 +73,15 @@ def coupling_segments(session: SessionData, source: str = "hilbert", trim_s: flo
         k = int(round(trim_s / tr.dt)) if source == "hilbert" else 0
         if k and th.shape[0] >= 4 * k:
             th = th[k:-k]
-        ok = np.all(np.isfinite(th), axis=1)
-        th = th[ok] if not ok.all() else th
-        if th.shape[0] < 3:
-            continue
         G = coupling_matrix(tr.adjacency, 1.0, normalization, group_size=tr.n_humans)
         fit = np.array([True] * tr.n_humans + [False] * int(tr.has_avatar))
-        segs.append(CouplingSegment(th, G, tr.nodes, fit, tr.dt, label=f"trial {tr.index}"))
+        # a participant out for a while (NaN) splits the trial into contiguous stretches
+        ok = np.all(np.isfinite(th), axis=1)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(int), [0]])))
+        for a, b in zip(edges[::2], edges[1::2]):
+            if b - a >= 3:
+                segs.append(CouplingSegment(th[a:b], G, tr.nodes, fit, tr.dt,
+                                            label=f"trial {tr.index} [{a}:{b}]"))
     return segs
 
 

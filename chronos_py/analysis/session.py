@@ -40,6 +40,9 @@ log = logging.getLogger(__name__)
 
 AVATAR = "avatar"
 DEFAULT_TICK_DT = 0.025
+#: A participant with no sample for this long is out of the order parameters at that tick (the
+#: coordinator's ``stale_after_s``, so the analysis' r equals the server's online r).
+STALE_AFTER_S = 0.5
 
 T_TRIAL_CONFIG = "/trial_config"
 T_PHASES = "/phases"
@@ -102,6 +105,7 @@ class TrialData:
     x_raw: np.ndarray  # (T, n) raw hand samples resampled on the tick grid (avatar: shown x)
     theta_alg1: np.ndarray  # (T, n) Algorithm 1 re-run on x_raw (avatar: its own phase)
     fresh: np.ndarray  # (T, n) bool: a new sample since the previous tick
+    live: np.ndarray  # (T, n) bool: a sample in the last STALE_AFTER_S (the server's rule); avatar True
     online_r_net: np.ndarray  # (T,)
     online_r_tot: np.ndarray  # (T,)
     omega_a: np.ndarray | None  # (T,)
@@ -318,6 +322,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
     # clipped to [dt/4, 4 dt]; dt when unknown)
     x_raw = np.full((T_all, P), np.nan)
     new_raw = np.zeros((T_all, P), dtype=bool)
+    live_all = np.zeros((T_all, P), dtype=bool)
     dts = np.full((T_all, P), dt)
     for p, samples in hands.items():
         samples.sort()
@@ -328,6 +333,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
         ok = idx >= 0
         c = col[p]
         x_raw[ok, c] = xs[idx[ok]]
+        live_all[ok, c] = (times[ok] - recv[idx[ok]]) < int(STALE_AFTER_S * 1e9)
         prev = np.concatenate([[-1], idx[:-1]])
         new = ok & (idx != prev)
         new_raw[:, c] = new
@@ -373,6 +379,8 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
         xr = np.empty((T, n))
         ta = np.empty((T, n))
         fr = np.ones((T, n), dtype=bool)
+        lv = np.ones((T, n), dtype=bool)
+        lv[:, :len(hc)] = live_all[np.ix_(ks, hc)] if hands else True
         theta[:, :len(hc)] = th_rec[np.ix_(ks, hc)]
         xx[:, :len(hc)] = x_rec[np.ix_(ks, hc)]
         xr[:, :len(hc)] = x_raw[np.ix_(ks, hc)]
@@ -395,7 +403,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
             index=ti, condition=cfg.get("condition"), humans=humans, replaced=replaced,
             avatar=avatar, adjacency=A, avatar_coupling=cfg.get("coupling"),
             policy=cfg.get("policy"), tick=ticks[ks], time_ns=times[ks], theta=theta, x=xx,
-            x_raw=xr, theta_alg1=ta, fresh=fr,
+            x_raw=xr, theta_alg1=ta, fresh=fr, live=lv,
             online_r_net=np.array([_num(phases[k].get("r_net")) for k in ks]),
             online_r_tot=np.array([_num(phases[k].get("r_tot")) for k in ks]),
             omega_a=omega_a, dt=dt, replaced_theta=rth, config=cfg,

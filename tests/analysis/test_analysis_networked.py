@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from chronos_py.analysis.metrics import order_series, trial_phases
 from chronos_py.analysis.session import load_session
-from chronos_py.core.order import r_net, r_tot
+from chronos_py.core.order import r_net
 from chronos_py.recording import RecordingReader
 from chronos_py.resources import data_dir
 
@@ -102,8 +103,10 @@ def test_recorded_phases_give_the_servers_online_r(finished_session):
     for t in s.trials:
         on = np.isfinite(t.online_r_net)
         assert on.mean() > 0.95, (t.index, on.mean())
-        np.testing.assert_allclose(r_net(t.theta, t.has_avatar)[on], t.online_r_net[on], atol=1e-12)
-        np.testing.assert_allclose(r_tot(t.theta)[on], t.online_r_tot[on], atol=1e-12)
+        rn, rt = order_series(trial_phases(t, "recorded"), t.has_avatar)  # what the analysis uses
+        np.testing.assert_allclose(rn[on], t.online_r_net[on], atol=1e-12)
+        np.testing.assert_allclose(rt[on], t.online_r_tot[on], atol=1e-12)
+        assert np.isnan(rn[~on]).all()  # nobody live: no r, as the server
         # the trial means the runner printed and recorded (coordinator.live_order(), read when it
         # stops the trial, so a tick or so off the recorded state change) agree
         assert np.mean(t.online_r_net[on]) == pytest.approx(stopped[t.index]["r_net_mean"], abs=0.02)

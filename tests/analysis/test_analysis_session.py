@@ -36,6 +36,19 @@ def test_recorded_r_equals_server_online_r(simulated_session):
         assert m.r_net == pytest.approx(np.mean(t.online_r_net), abs=1e-12)
 
 
+def test_a_stale_participant_leaves_r_like_on_the_server():
+    from chronos_py.analysis.metrics import order_series
+
+    th = np.array([[0.1, 0.2, 0.3, 1.0], [0.1, np.nan, 0.3, 1.0], [np.nan, np.nan, np.nan, 1.0]])
+    rn, rt = order_series(th, has_avatar=True)
+    assert rn[0] == pytest.approx(r_net(th[0], True)) and rt[0] == pytest.approx(r_tot(th[0]))
+    assert rn[1] == pytest.approx(r_net(th[1, [0, 2, 3]], True))  # p2 left out
+    assert rt[1] == pytest.approx(r_tot(th[1, [0, 2, 3]]))
+    assert np.isnan(rn[2]) and np.isnan(rt[2])  # no human known: no r (the avatar alone is not a group)
+    m = order_metrics(th, True, 0.025, 0.025)
+    assert m.r_net == pytest.approx(np.mean(rn[:2]))
+
+
 def test_offline_phase_sources_side_by_side(simulated_session):
     for t in simulated_session.trials:
         m = trial_metrics(t, 2.0)
