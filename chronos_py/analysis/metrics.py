@@ -19,7 +19,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from chronos_py.core.order import humans_mask, order_parameter, rho_net, rho_tot
+from chronos_py.core.order import humans_mask, rho_net, rho_tot
 from chronos_py.core.phase_estimation import hilbert_phase
 
 from .session import TrialData
