@@ -3,7 +3,7 @@
 Capacity: the largest group one coordinator holds at 40 Hz with no missed deadline, in one
 session, ring and complete graphs, with the CA avatar attached to everybody. The load comes from
 synthetic humans (chronos-synth, the real model: views decoded, Algorithm 1, Kuramoto, 40 Hz
-publishing) in other processes (one per 100 humans), or with ``--load raw`` from light publishers
+publishing) in other processes (one per 50 humans), or with ``--load raw`` from light publishers
 (sine positions, views counted but not decoded) that leave more of the two cores to the server. A size passes when, over the measurement
 window, the tick missed no deadline and at least 95 % of the nominal samples (N x 40 Hz) were
 accepted. Prints per size: missed deadlines, tick lateness p99, processing p50/p99, accepted
@@ -170,7 +170,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--policy", default=None)
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO tick thread")
-    ap.add_argument("--per-process", type=int, default=100, help="synthetic humans per load process")
+    ap.add_argument("--per-process", type=int, default=50, help="synthetic humans per load process")
     ap.add_argument("--keep-going", action="store_true", help="do not stop a graph at its first failure")
     ap.add_argument("--load", choices=("synth", "raw"), default="synth",
                     help="synth: chronos-synth humans (default); raw: light sine publishers")

@@ -124,7 +124,9 @@ class SynthGroup:
         self.last_view: dict[int, View | None] = {pid: None for pid in humans}
         self._last_tick: dict[int, int | None] = {pid: None for pid in humans}
         self._trial_key: dict[int, object] = {pid: None for pid in humans}
-        self._rows: dict[tuple[int, int], int] = {}
+        self._slot_rows: dict[int, np.ndarray] = {}  # pid -> row of each slot number (-1: none)
+        self._arrays: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # pid -> (slots, x) of its view
+        self._n_rows = 0
         self._est = init_state(0, estimator)
 
     def observe(self, pid: int, view: View, t_ns: int) -> None:
@@ -137,18 +139,31 @@ class SynthGroup:
         if view.state in MOVING_STATES:
             self.started[pid] = True  # the countdown is heard at once; the balls are perceived late
 
-    def _row(self, pid: int, slot: int) -> int:
-        r = self._rows.get((pid, slot))
-        if r is None:
-            r = self._rows[(pid, slot)] = len(self._rows)
-            one = init_state(1, self.est_params)
-            self._est = type(self._est)(*(np.concatenate([getattr(self._est, f), getattr(one, f)])
+    def _rows_for(self, pid: int, slots: np.ndarray) -> np.ndarray:
+        """Estimator rows of ``pid``'s slots (new rows appended for slots not seen before)."""
+        m = self._slot_rows.get(pid)
+        top = int(slots.max()) + 1
+        if m is None or m.size < top:
+            grown = np.full(max(top, 2 * (m.size if m is not None else 0)), -1, np.int64)
+            if m is not None:
+                grown[: m.size] = m
+            m = self._slot_rows[pid] = grown
+        rows = m[slots]
+        missing = rows < 0
+        if missing.any():
+            n_old = self._n_rows
+            new = np.arange(n_old, n_old + int(missing.sum()))
+            m[slots[missing]] = new
+            self._n_rows += new.size
+            more = init_state(new.size, self.est_params)
+            self._est = type(self._est)(*(np.concatenate([getattr(self._est, f), getattr(more, f)])
                                           for f in self._est.__dataclass_fields__))
-        return r
+            rows = m[slots]
+        return rows
 
     def step(self, t_ns: int) -> dict[int, float]:
         """Advance every human one 40 Hz step at ``t_ns``; returns their hand positions x."""
-        coupled: dict[int, list[int]] = {}
+        coupled: dict[int, np.ndarray] = {}
         upd_rows, upd_x, upd_dt, reset_rows = [], [], [], []
         for pid, q in self._views.items():
             v = None
@@ -157,6 +172,10 @@ class SynthGroup:
             if v is not None:
                 self.last_view[pid] = v
                 self.state[pid], self.instruction[pid] = v.state, v.instruction
+                if v.balls:
+                    nb = len(v.balls)
+                    self._arrays[pid] = (np.fromiter((b.slot for b in v.balls), np.int64, nb),
+                                         np.fromiter((b.x for b in v.balls), float, nb))
             v = self.last_view[pid]
             if v is None or v.state not in MOVING_STATES or not v.balls or self.instruction[pid] == "rest":
                 continue
@@ -164,31 +183,35 @@ class SynthGroup:
             if key != self._trial_key[pid]:  # a new trial: new slots, restart their estimators
                 self._trial_key[pid] = key
                 self._last_tick[pid] = None
-                reset_rows += [r for (hp, _), r in self._rows.items() if hp == pid]
-            rows = [self._row(pid, b.slot) for b in v.balls]
+                m = self._slot_rows.get(pid)
+                if m is not None:
+                    reset_rows.append(m[m >= 0])
+            slots, xs = self._arrays[pid]
+            rows = self._rows_for(pid, slots)
             if v.tick != self._last_tick[pid]:  # a new view: one Algorithm 1 step over the ticks elapsed
                 last = self._last_tick[pid]
                 gap = min(max(v.tick - last, 1), 4) if last is not None else 1
-                upd_rows += rows
-                upd_x += [b.x for b in v.balls]
-                upd_dt += [self.dt * gap] * len(rows)
+                upd_rows.append(rows)
+                upd_x.append(xs)
+                upd_dt.append(np.full(rows.size, self.dt * gap))
                 self._last_tick[pid] = v.tick
             coupled[pid] = rows
-        n = len(self._rows)
+        n = self._n_rows
         if reset_rows:
             ns = self._est.n_samples.copy()
-            ns[reset_rows] = 0
+            ns[np.concatenate(reset_rows)] = 0
             self._est = type(self._est)(*(ns if f == "n_samples" else getattr(self._est, f)
                                           for f in self._est.__dataclass_fields__))
         if upd_rows and n:
+            r = np.concatenate(upd_rows)
             pos = np.zeros(n)
             dts = np.full(n, self.dt)
             active = np.zeros(n, bool)
-            pos[upd_rows] = upd_x
-            dts[upd_rows] = upd_dt
-            active[upd_rows] = True
+            pos[r] = np.concatenate(upd_x)
+            dts[r] = np.concatenate(upd_dt)
+            active[r] = True
             self._est = estimator_step(self._est, pos, dts, self.est_params, active=active)
-        theta_est = self._est.theta.tolist() if n else []
+        theta_est = self._est.theta
         out = {}
         for pid, p in self.p.items():
             moving = self.state[pid] in MOVING_STATES
@@ -198,14 +221,14 @@ class SynthGroup:
             th = self.theta[pid]
             coupling = 0.0
             rows = coupled.get(pid)
-            if rows:
+            if rows is not None and rows.size:
                 if p.normalization == "degree":
                     g = p.coupling / len(rows)
                 elif p.normalization == "group_size":
                     g = p.coupling / p.n_humans
                 else:
                     g = p.coupling
-                coupling = g * sum(math.sin(theta_est[r] - th) for r in rows)
+                coupling = g * float(np.sin(theta_est[rows] - th).sum())
             rng = self.rng[pid]
             if self.started[pid]:
                 omega = p.omega_mean + (p.jitter_std * float(rng.standard_normal()) if p.jitter_std else 0.0)
