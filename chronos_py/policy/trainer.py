@@ -7,7 +7,11 @@ does not state (each a field): a target network copied from the online one every
 online net bootstraps itself); learning starts after ``learning_starts`` transitions; one gradient
 step per environment step (``train_frequency`` = 1); episodes end by a time limit, so the TD
 target bootstraps through the last step (no terminal state); vanilla DQN targets (``double_dqn``
-optional).
+optional). ``ignore_omega_input``: the Kuramoto dynamics, the order parameters and the CA state's
+first two entries are invariant under a common shift of every frequency, so omega_a alone says
+nothing about the right action when the group frequency is unknown; masking it (a zero in the
+network's ``input_mask`` buffer, shipped in the TorchScript file) makes the learned law
+frequency-independent. The input contract is unchanged (omega_a is still passed).
 
 Determinism: ``torch.manual_seed(seed)``, ``torch.use_deterministic_algorithms(True)``, one torch
 thread, and numpy Generators spawned from ``seed`` for the environment, the exploration and the
@@ -53,6 +57,7 @@ class TrainConfig:
     loss: str = "mse"                        # mse | huber
     max_grad_norm: float = 0.0               # 0 = no clipping
     torch_threads: int = 1
+    ignore_omega_input: bool = False         # mask omega_a out of the input (shift invariance)
     eval_seconds: float = 300.0              # literature-group evaluation written into the metadata
     eval_jitter_std: float = 0.3
 
@@ -141,8 +146,11 @@ def train(cfg: TrainConfig, progress: bool = False,
     n_vec_episodes = int(np.ceil(cfg.episodes / B))
     env_seeds = np.random.default_rng(env_seed).integers(0, 2**63 - 1, size=n_vec_episodes)
     total_vec_steps = n_vec_episodes * T
-    q_net = QNetwork(cfg.env.input_dim, env.n_actions, cfg.hidden)
-    target = QNetwork(cfg.env.input_dim, env.n_actions, cfg.hidden)
+    mask = None
+    if cfg.ignore_omega_input:
+        mask = [0.0 if i % 3 == 2 else 1.0 for i in range(cfg.env.input_dim)]
+    q_net = QNetwork(cfg.env.input_dim, env.n_actions, cfg.hidden, mask)
+    target = QNetwork(cfg.env.input_dim, env.n_actions, cfg.hidden, mask)
     target.load_state_dict(q_net.state_dict())
     optim = torch.optim.Adam(q_net.parameters(), lr=cfg.learning_rate, foreach=True)
     loss_fn = nn.MSELoss() if cfg.loss == "mse" else nn.SmoothL1Loss()

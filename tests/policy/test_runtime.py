@@ -122,3 +122,17 @@ def test_history_features_order_and_padding():
     assert feats[2][0, ::3].tolist() == [2.0, 0.0, 0.0]
     assert feats[3][0, ::3].tolist() == [3.0, 1.0, 0.0]
     assert feats[5][0, ::3].tolist() == [5.0, 3.0, 1.0]  # xi(k), xi(k - s), xi(k - 2s)
+
+
+def test_input_mask_is_scripted_and_ignores_omega(tmp_path):
+    torch.manual_seed(0)
+    net = QNetwork(3, input_mask=[1.0, 1.0, 0.0])
+    meta = build_metadata(dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={}, seed=0, name="m")
+    path, _ = save_policy(net, tmp_path / "m.pt", meta)
+    pol = load_policy(path)
+    xi = np.array([[0.3, 0.1, 0.0], [0.3, 0.1, 9.0]], np.float32)
+    q = pol.q_values(xi)
+    np.testing.assert_array_equal(q[0], q[1])
+    with torch.no_grad():
+        np.testing.assert_allclose(q, net(torch.from_numpy(xi)).numpy(), rtol=1e-6, atol=1e-6)
