@@ -25,3 +25,12 @@ def simulated_analysis(simulated_session):
     from chronos_py.analysis.report import analyse_session
 
     return analyse_session(simulated_session, window_s=2.0, n_replications=3, seed=0)
+
+
+@pytest.fixture(scope="session")
+def short_recording(tmp_path_factory):
+    """3 short trials (Solo, P, CA): for tests that rewrite or replay a whole file."""
+    path = tmp_path_factory.getbasetemp() / "short_session.mcap"
+    if not path.exists():
+        write_simulated_session(path, seed=2, conditions=("Solo", "P", "CA"), trial_s=1.5, rest_s=0.25)
+    return path

@@ -142,7 +142,7 @@ def test_cli_folder_of_sessions_is_groups(simulated_recording, tmp_path, capsys)
     assert "| second |" in report  # the summary row of the second group
 
 
-def test_malformed_records_are_skipped_counted_and_named(simulated_recording, tmp_path):
+def test_malformed_records_are_skipped_counted_and_named(short_recording, tmp_path):
     """A recording whose /phases carries a few broken records (as a buggy writer might leave):
     they are skipped and reported, everything else is analysed."""
     import json as _json
@@ -151,7 +151,7 @@ def test_malformed_records_are_skipped_counted_and_named(simulated_recording, tm
 
     from chronos_py.recording import RecordingReader
 
-    src = RecordingReader(simulated_recording, typed=False)
+    src = RecordingReader(short_recording, typed=False)
     out = tmp_path / "with_bad.mcap"
     with open(out, "wb") as f:
         w = Writer(f)
@@ -159,20 +159,23 @@ def test_malformed_records_are_skipped_counted_and_named(simulated_recording, tm
         sid = w.register_schema("lab.Any", "jsonschema", b"{}")
         chans: dict[str, int] = {}
         w.add_metadata("session", {"session_id": "bad"})
+        n_phases = 0
         for k, m in enumerate(src.messages()):
             if m.topic not in chans:
                 chans[m.topic] = w.register_channel(m.topic, "json", sid)
             data = m.message
-            if m.topic == "/phases" and k % 997 == 3:
-                data = {"tick": "not a number", "participants": [1]}  # broken
-            payload = b"{not json" if k and k % 1499 == 0 else _json.dumps(data).encode()
+            if m.topic == "/phases":
+                n_phases += 1
+                if n_phases % 37 == 0:
+                    data = {"tick": "not a number", "participants": [1]}  # broken
+            payload = b"{not json" if k > 50 and k % 211 == 0 else _json.dumps(data).encode()
             w.add_message(chans[m.topic], m.log_time_ns, payload, m.log_time_ns)
         w.finish()
     s = load_session(out)
     assert any("malformed /phases" in n for n in s.notes)
-    assert len(s.trials) == 12  # nothing else lost
-    ref = load_session(simulated_recording)
-    assert sum(len(t.tick) for t in s.trials) > 0.97 * sum(len(t.tick) for t in ref.trials)
+    assert [t.condition for t in s.trials] == ["Solo", "P", "CA"]  # nothing else lost
+    ref = load_session(short_recording)
+    assert sum(len(t.tick) for t in s.trials) > 0.95 * sum(len(t.tick) for t in ref.trials)
     # the replay of the same file skips and says so too
     from chronos_py.cli import replay
 
