@@ -7,7 +7,8 @@ a 2D view of the balls as each participant saw them (``views/p<id>``).
 
 Exactly one output: ``--save out.rrd`` (open later with ``rerun out.rrd``), ``--spawn`` (start a
 Rerun viewer) or ``--connect ADDR`` (a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy).
-Exit status 0; 2 on bad arguments or an unreadable recording.
+Exit status 0; 1 if the viewer does not take the data (``--timeout``); 2 on bad arguments or an
+unreadable recording.
 """
 
 from __future__ import annotations
@@ -26,6 +27,9 @@ def build_parser() -> argparse.ArgumentParser:
     out.add_argument("--save", metavar="OUT.rrd", help="write a Rerun file")
     out.add_argument("--spawn", action="store_true", help="start a Rerun viewer and stream to it")
     out.add_argument("--connect", metavar="ADDR", help="stream to a running Rerun viewer (gRPC URL)")
+    ap.add_argument("--timeout", type=float, default=20.0, metavar="S",
+                    help="with --spawn/--connect: give up after S seconds if the viewer does not take "
+                         "the data (default 20)")
     return ap
 
 
@@ -48,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         rec.spawn()
     else:
         rec.connect_grpc(args.connect)
+    undelivered = None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)
@@ -56,8 +61,16 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-replay: {src}: cannot replay: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 2
     finally:
-        rec.flush()
+        try:
+            # a viewer that is not there must not hang us: wait a bounded time for delivery
+            rec.flush(timeout_sec=1e38 if args.save else args.timeout)
+        except Exception as exc:  # noqa: BLE001
+            undelivered = exc
         rec.disconnect()
+    if undelivered is not None:
+        print(f"chronos-replay: the viewer at {args.connect or 'the spawned viewer'} did not take the "
+              f"data within {args.timeout} s ({undelivered}); is it running?", file=sys.stderr)
+        return 1
     where = args.save or args.connect or "the spawned viewer"
     note = " (recording truncated: replayed up to its last complete chunk)" if stats.truncated else ""
     if stats.skipped:

@@ -33,12 +33,14 @@ class LiveRerunSink:
 
     def __init__(self, *, spawn: bool = False, connect: str | None = None,
                  save: str | Path | None = None, recording_id: str | None = None,
-                 application_id: str = E.APPLICATION_ID):
+                 application_id: str = E.APPLICATION_ID, close_timeout_s: float = 5.0):
         import rerun as rr
 
         if not (spawn or connect or save):
             raise ValueError("LiveRerunSink needs spawn=True, connect=URL or save=PATH")
         self.rr = rr
+        self.close_timeout_s = float(close_timeout_s)
+        self._streams = bool(spawn or connect)
         self.rec = rr.RecordingStream(application_id, recording_id=recording_id)
         if save is not None:
             self.rec.save(str(save))
@@ -65,12 +67,16 @@ class LiveRerunSink:
         self.close()
 
     def close(self) -> None:
+        """Flush (at most ``close_timeout_s`` for a viewer: a viewer that went away must not hold
+        the server's exit) and disconnect."""
         with self._lock:
             if self.closed:
                 return
             self.closed = True
             try:
-                self.rec.flush()
+                self.rec.flush(timeout_sec=self.close_timeout_s if self._streams else 1e38)
+            except Exception as exc:  # noqa: BLE001
+                log.warning("live view: the viewer did not take the last data (%s)", exc)
             finally:
                 self.rec.disconnect()
 

@@ -88,3 +88,19 @@ def test_replay_bad_arguments(tmp_path, capsys):
         replay.main([str(tmp_path / "nope.mcap")])  # an output is required
     with pytest.raises(ValueError, match="spawn"):
         LiveRerunSink()
+
+
+@pytest.mark.integration
+def test_replay_to_an_absent_viewer_gives_up_with_a_message(short_recording):
+    import socket
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    r = subprocess.run([str(Path(sys.executable).parent / "chronos-replay"), str(short_recording),
+                        "--connect", f"rerun+http://127.0.0.1:{port}/proxy", "--timeout", "1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "did not take the data" in r.stderr
