@@ -126,7 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        figs = [] if args.no_figures else make_figures(groups, out)
+        figs = []
+        if not args.no_figures:
+            try:
+                figs = make_figures(groups, out)
+            except ImportError as exc:  # matplotlib comes with the viz extra
+                print(f"chronos-analyze: no figures ({exc}; install chronos-py[viz])", file=sys.stderr)
         (out / "report.md").write_text(render_markdown(groups, figs), encoding="utf-8")
         (out / "analysis.json").write_text(json.dumps(result, indent=1, allow_nan=False),
                                            encoding="utf-8")
