@@ -192,9 +192,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"chronos-server: {e}", file=sys.stderr)
             return 2
         session = plan.wire_session  # the key namespace; plan.session_id names the recording
-        roster = list(range(1, int(plan.protocol.participants) + 1))
+        ids = plan.protocol.ids
+        roster = list(ids() if callable(ids) else ids)
         if args.synthetic and args.synthetic.isdigit():
-            synth_ids = list(range(1, int(args.synthetic) + 1))
+            synth_ids = roster[: int(args.synthetic)]
     else:
         session = args.session or keys.DEFAULT_SESSION
 
@@ -234,7 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     rc = 0
     try:
         if plan is not None:
-            recorder = plan.open_recorder(_policy_metadata_for(args))
+            recorder = plan.open_recorder(_policy_metadata_for(args, session, listen, connect))
         elif args.record:
             from chronos_py.recording.writer import Recorder
             rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
@@ -296,9 +297,11 @@ def main(argv: list[str] | None = None) -> int:
     return rc
 
 
-def _policy_metadata_for(args) -> dict:
-    return {"server": {"tick_hz": args.tick_hz, "avatar_integration": args.avatar_integration,
-                       "listen": ",".join(args.listen or []), "connect": ",".join(args.connect or [])}}
+def _policy_metadata_for(args, session: str, listen: list[str], connect: list[str]) -> dict:
+    return {"server": {"tick_hz": str(args.tick_hz), "tick_dt_s": str(1.0 / args.tick_hz),
+                       "avatar_integration": args.avatar_integration,
+                       "listen": ",".join(listen), "connect": ",".join(connect),
+                       "wire_session": session, "realtime": str(bool(args.realtime))}}
 
 
 if __name__ == "__main__":
