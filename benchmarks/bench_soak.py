@@ -58,6 +58,7 @@ def analyse(path: Path, n: int, trial_s: float, hz: float) -> dict:
     reader = RecordingReader(path, typed=False)
     pid_a, seq_a, t_a = array("q"), array("q"), array("q")
     rej_t = array("q")
+    rej_kinds: dict[str, int] = {}
     missed_t, missed_v = array("q"), array("q")
     ticks_trial = 0
     t_first = t_last = None
@@ -69,6 +70,7 @@ def analyse(path: Path, n: int, trial_s: float, hz: float) -> dict:
             t_a.append(m.log_time_ns)
         elif m.topic == "/rejected":
             rej_t.append(m.log_time_ns)
+            rej_kinds[msg.get("kind", "?")] = rej_kinds.get(msg.get("kind", "?"), 0) + 1
         elif m.topic == "/tick_stats":
             missed_t.append(m.log_time_ns)
             missed_v.append(int(msg["missed_deadlines"]))
@@ -93,6 +95,7 @@ def analyse(path: Path, n: int, trial_s: float, hz: float) -> dict:
     trial_len = (t_last - t_first) / 1e9
     return {"participants_seen": int(len(np.unique(pid))), "hand_received": received, "hand_sent_span": span,
             "hand_lost_in_transport": lost, "hand_rejected": int(((rej >= t_first) & (rej <= t_last)).sum()),
+            "rejected_kinds_whole_session": rej_kinds,
             "nominal_samples": int(round(n * hz * trial_len)), "missed_deadlines": missed_trial,
             "ticks_in_trial": ticks_trial, "nominal_ticks": int(round(hz * trial_len)),
             "trial_seconds_recorded": trial_len}
@@ -228,7 +231,7 @@ def main(argv=None) -> int:
     print(f"  hand samples      received {res['hand_received']} of {nom} nominal "
           f"(ratio {res['hand_received'] / max(1, nom):.4f}); lost in transport "
           f"{res['hand_lost_in_transport']} ({res['hand_lost_in_transport'] / max(1, nom):.4%}); "
-          f"rejected {res['hand_rejected']}; never sent (the load generator fell behind its 40 Hz) "
+          f"rejected {res['hand_rejected']} {res['rejected_kinds_whole_session'] or ''}; never sent (the load generator fell behind its 40 Hz) "
           f"{nom - res['hand_sent_span']}")
     print(f"  server RSS        {res['rss_1min_mib']:.1f} MiB after 1 min -> {res['rss_end_mib']:.1f} MiB at the end "
           f"(ratio {res['rss_growth_ratio'] or float('nan'):.3f}; slope {slope:+.2f} MiB/min)")
