@@ -14,7 +14,8 @@ on the trial's own network (the same humans, graph, avatar attachments, replaced
 * initial phases: the trial's first recorded phases (humans), pi/2 (avatar);
 * the humans perceive the others ``lag_s`` late (the perception lag of the coupling fit), the
   avatar perceives current phases (``simulate_group``'s ``delay_steps``);
-* Euler steps of ``sim_dt`` (the CA's training Delta t, 0.01 s) for the trial's duration.
+* Euler steps of ``sim_dt`` (0.01 s, the paper CA's training Delta t; a CA trial runs at its
+  policy's own Delta t, the jitter rescaled to the same phase diffusion) for the trial's duration.
 
 When the policy cannot be loaded the CA is replaced by the naive avatar and a note says so.
 """
@@ -115,10 +116,20 @@ def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_
     missing = [p for p in trial.humans if p not in omega]
     if missing:
         raise ValueError(f"trial {trial.index}: no Solo frequency for participants {missing}")
+    ctrl, ctrl_name = _controller(trial, notes)
+    if trial.has_avatar and ctrl is None:
+        raise ValueError(f"trial {trial.index}: unknown avatar kind {trial.avatar!r}")
+    # a CA steps at the Delta t it was trained for: simulate the trial at that step, with the
+    # jitter rescaled so the phase diffusion (sigma^2 dt per second) is the same
+    jit = max(0.0, float(jitter_std)) if np.isfinite(jitter_std) else 0.0
+    pol = _POLICIES.get(trial.policy or "ca_dqn.pt") if trial.avatar == "ca" else None
+    pol_dt = getattr(pol, "dt", None) if pol is not None and not isinstance(pol, Exception) else None
+    if pol_dt and abs(pol_dt - sim_dt) > 1e-12:
+        jit *= float(np.sqrt(sim_dt / pol_dt))
+        sim_dt = float(pol_dt)
     B = int(n_replications)
     means = np.tile([omega[p] for p in trial.humans], (B, 1))
-    freqs = GaussianFrequencies(means, max(0.0, float(jitter_std)) if np.isfinite(jitter_std) else 0.0,
-                                rng)
+    freqs = GaussianFrequencies(means, jit, rng)
     K = coupling_gains(trial, c, normalization)
     th0 = trial.theta[0].copy()
     if trial.has_avatar:
@@ -126,9 +137,6 @@ def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_
     bad = ~np.isfinite(th0)
     th0[bad] = np.pi / 2
     theta0 = np.tile(th0, (B, 1))
-    ctrl, ctrl_name = _controller(trial, notes)
-    if trial.has_avatar and ctrl is None:
-        raise ValueError(f"trial {trial.index}: unknown avatar kind {trial.avatar!r}")
     n_steps = max(1, int(round(trial.duration_s / sim_dt)))
     observes = (trial.adjacency[-1] > 0) if trial.has_avatar else None
     if trial.has_avatar and not observes.any():
