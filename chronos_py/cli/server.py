@@ -47,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=None, help="schedule / slot seed")
     f = p.add_argument_group("free session (without --protocol)")
     f.add_argument("--participants", default="5", help="roster: N (=1..N), 1-5 or 1,3,4 (default 5)")
-    f.add_argument("--graph", default="ring", choices=("ring", "complete", "star", "path", "solo"))
+    f.add_argument("--graph", default="ring", choices=("ring", "complete", "star", "path", "solo", "custom"))
+    f.add_argument("--edges", default=None, help="custom graph edges by participant id, e.g. 1-2,2-3 "
+                                                 "(i-j: i sees j, and j sees i unless --directed)")
     f.add_argument("--directed", action="store_true", help="directed graph")
     f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"))
     f.add_argument("--policy", default="ca_dqn.pt", help="CA policy (bundled name or path)")
@@ -122,6 +124,11 @@ def _free_session(coord, roster: list[int], args, stop: threading.Event) -> dict
                             coupling=args.avatar_coupling)
     spec = default_free_spec(roster, graph=args.graph, avatar=avatar,
                              slot_seed=args.seed if args.seed is not None else 0, directed=args.directed)
+    if args.graph == "custom":
+        from dataclasses import replace as _replace
+
+        from chronos_py.server.trial import parse_edges
+        spec = _replace(spec, adjacency=parse_edges(args.edges, roster, args.directed))
     coord.apply_trial(spec)
     now = coord.now_ns()
     if args.countdown > 0 and not stop.is_set():
@@ -169,6 +176,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         cfg, listen, connect = config_from_args(args)
         roster = parse_participants(args.participants)
+        if args.graph == "custom":
+            from chronos_py.server.trial import parse_edges
+            parse_edges(args.edges or "", roster, args.directed)  # fail early, before the network
         synth_ids = None
         if args.synthetic:
             synth_ids = parse_participants(args.synthetic)

@@ -200,3 +200,26 @@ def default_free_spec(pids: Sequence[int], graph: str = "ring", avatar: AvatarSp
                       slot_seed: int = 0, directed: bool = False) -> TrialSpec:
     return TrialSpec(participants=tuple(pids), graph=graph, directed=directed, avatar=avatar,
                      trial_index=0, condition="free", slot_seed=slot_seed)
+
+
+def parse_edges(text: str, pids: Sequence[int], directed: bool = False) -> tuple[tuple[int, ...], ...]:
+    """Adjacency over ``pids`` order from ``"1-2,2-3"`` (participant ids; i-j: i sees j, and j
+    sees i unless ``directed``)."""
+    idx = {p: i for i, p in enumerate(pids)}
+    edges = []
+    for part in str(text).split(","):
+        part = part.strip()
+        if not part:
+            continue
+        a, sep, b = part.partition("-")
+        if not sep or not a.strip().isdigit() or not b.strip().isdigit():
+            raise ValueError(f"bad edge {part!r} in {text!r} (use e.g. 1-2,2-3)")
+        i, j = int(a), int(b)
+        for p in (i, j):
+            if p not in idx:
+                raise ValueError(f"edge {part!r}: participant {p} is not in the roster {list(pids)}")
+        edges.append((idx[i], idx[j]))
+    if not edges:
+        raise ValueError("a custom graph needs at least one edge (--edges 1-2,2-3)")
+    A = graphs.from_edges(len(pids), edges, directed)
+    return tuple(tuple(int(v) for v in row) for row in A)

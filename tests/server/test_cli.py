@@ -28,6 +28,7 @@ def test_docstrings_open_with_a_command():
     (["--session", "a/b"], "session id"),
     (["--synthetic", "x"], "bad participant id"),
     (["--cfg", "novalue"], "KEY:VALUE"),
+    (["--graph", "custom", "--edges", "1-9"], "not in the roster"),
 ])
 def test_bad_arguments_one_line_error(args, needle):
     out = subprocess.run(SERVER + ["--listen", "tcp/127.0.0.1:0"] + args, capture_output=True, text=True,

@@ -73,3 +73,15 @@ def test_errors():
     for bad in ("0", "a", "3-1", "1,1"):
         with pytest.raises(ValueError):
             parse_participants(bad)
+
+
+def test_parse_edges_custom_graph():
+    from chronos_py.server.trial import parse_edges
+    A = parse_edges("1-2, 2-5", [1, 2, 5])
+    assert A == ((0, 1, 0), (1, 0, 1), (0, 1, 0))
+    assert parse_edges("1-2", [1, 2], directed=True) == ((0, 1), (0, 0))
+    r = build_routing(TrialSpec(participants=(1, 2, 5), graph="custom", adjacency=A))
+    assert sorted(r.slots[2]) == [1, 5] and r.slots[1] == [2]
+    for bad in ("", "1-9", "1:2", "a-b"):
+        with pytest.raises(ValueError):
+            parse_edges(bad, [1, 2, 5])
