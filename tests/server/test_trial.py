@@ -85,3 +85,22 @@ def test_parse_edges_custom_graph():
     for bad in ("", "1-9", "1:2", "a-b"):
         with pytest.raises(ValueError):
             parse_edges(bad, [1, 2, 5])
+
+
+from hypothesis import given, settings, strategies as st
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(2, 9), graph=st.sampled_from(["ring", "complete", "star", "path", "solo"]),
+       seed=st.integers(0, 2**31 - 1), with_avatar=st.booleans(), directed=st.booleans())
+def test_routing_slots_are_a_permutation_of_what_the_graph_shows(n, graph, seed, with_avatar, directed):
+    pids = tuple(range(3, 3 + n))
+    spec = TrialSpec(participants=pids, graph=graph, directed=directed, slot_seed=seed,
+                     avatar=AvatarSpec(kind="naive") if with_avatar else None)
+    A = spec.matrix()
+    r = build_routing(spec)
+    for i, v in enumerate(pids):
+        expect = [pids[j] for j in range(n) if A[i, j] > 0] + (["avatar"] if with_avatar else [])
+        assert sorted(map(str, r.slots[v])) == sorted(map(str, expect))
+        assert v not in r.slots[v]
+    assert build_routing(spec).slots == r.slots  # seeded: the same trial gives the same slots
