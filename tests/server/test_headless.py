@@ -47,10 +47,27 @@ def _server(avatar: str, policy: Path | None) -> tuple[float, str]:
     return float(m.group(1)), out.stdout
 
 
-@pytest.mark.parametrize("avatar", ["none", "ca"])
+def _shipped_policy():
+    from chronos_py import resources
+    try:
+        return resources.find("policies", "ca_dqn_paper.pt")
+    except FileNotFoundError:
+        return None
+
+
+@pytest.mark.parametrize("avatar", ["none", "ca", "ca_paper"])
 def test_headless_r_net_matches_offline_simulation(avatar, tmp_path):
+    """``ca``: a hand-written tracking policy (dt = 25 ms); ``ca_paper``: the shipped paper-faithful
+    DQN (trained at dt = 10 ms; here stepped at the tick, ``--avatar-integration tick``, on both
+    sides, so the offline reference integrates it the same way)."""
     profile = load_profile(PROFILE)
-    policy = make_tracking_policy(tmp_path / "tracking.pt", dt=0.025) if avatar == "ca" else None
+    policy = None
+    if avatar == "ca":
+        policy = make_tracking_policy(tmp_path / "tracking.pt", dt=0.025)
+    elif avatar == "ca_paper":
+        policy = _shipped_policy()
+        if policy is None:
+            pytest.skip("policies/ca_dqn_paper.pt is not there yet")
 
     def ctrl():
         return load_policy(policy).make_controller() if policy is not None else None
@@ -59,7 +76,7 @@ def test_headless_r_net_matches_offline_simulation(avatar, tmp_path):
            for ps in (0, 1, 2)}
     mu, sd = float(ref[1].mean()), float(ref[1].std())
     tol = 3 * sd + abs(float(ref[0].mean()) - float(ref[2].mean())) / 2 + 0.02
-    net, stdout = _server(avatar, policy)
+    net, stdout = _server("none" if avatar == "none" else "ca", policy)
     assert abs(net - mu) <= tol, f"networked <r_net>={net:.3f}, offline {mu:.3f} ± {tol:.3f}\n{stdout}"
     # the band is narrow enough to mean something: uncoupled humans would be far outside it
     uncoupled = offline_r_net(profile.model_copy(update={"coupling": profile.coupling.model_copy(
