@@ -137,3 +137,49 @@ def test_server_cli_security_modes(tmp_path):
     good.chmod(0o600)
     r = _server_run([], env={"CHRONOS_SECRETS": str(good)})
     assert r.returncode == 0 and "access control on" in r.stderr and "UNAUTHENTICATED" not in r.stderr
+
+
+@pytest.mark.parametrize("account", ["own", "another participant's"])
+def test_participant_client_logs_in_with_its_own_account_only(tmp_path, account):
+    """The real GUI client (offscreen) as participant 3 with p3's account plays a whole session
+    through the ACL; with p2's account it may connect, but nothing it sends as participant 3
+    (hand samples, presence) gets through."""
+    import os
+
+    secrets = generate_secrets([1, 2, 3])
+    full = tmp_path / "secrets.yaml"
+    full.write_text(yaml.safe_dump(secrets.model_dump(mode="json")))
+    full.chmod(0o600)
+    own = tmp_path / "client.yaml"
+    acc = secrets.participants[3 if account == "own" else 2]
+    own.write_text(yaml.safe_dump({"user": acc.user, "password": acc.password}))
+    own.chmod(0o600)
+    rec_dir = tmp_path / "rec"
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    procs = []
+    try:
+        server, _ = start_server(["--participants", "3", "--synthetic", "1-2", "--countdown", "1",
+                                  "--duration", "4", "--wait-timeout", "6", "--record", str(rec_dir),
+                                  "--secrets", str(full), "--listen", ep, "--no-multicast-scouting"])
+        procs.append(server)
+        env = dict(os.environ, SDL_VIDEODRIVER="dummy", SDL_AUDIODRIVER="dummy")
+        client = subprocess.Popen([str(BIN / "chronos-client"), "--participant", "3", "--connect", ep,
+                                   "--no-multicast-scouting", "--secrets", str(own), "--input", "keyboard",
+                                   "--max-seconds", "25" if account == "own" else "12"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                  text=True, env=env, start_new_session=True)
+        procs.append(client)
+        out, err = server.communicate(timeout=60)
+        assert server.returncode == 0, err
+        c_out, c_err = client.communicate(timeout=40)
+    finally:
+        stop_all(procs)
+    rec = read_recording(next(rec_dir.glob("*.mcap")))
+    hand_pids = {m.message["participant"] for m in rec["/hand"]}
+    present = {m.message["participant"] for m in rec["/presence"] if m.message["present"]}
+    if account == "own":
+        assert client.returncode == 0, c_err
+        assert hand_pids == {1, 2, 3} and present == {1, 2, 3}
+        assert 3 in {m.message["participant"] for m in rec["/latency"]}
+        assert [m.message["status"] for m in rec["/admission"] if m.message["participant"] == 3][0] == "accepted"
+    else:
+        assert hand_pids == {1, 2} and present == {1, 2}      # the impostor never got in
