@@ -23,17 +23,12 @@ Verified with eclipse-zenoh 1.10.2 (tests/deploy/test_acl.py).
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable, Mapping
 from typing import Any
 
 from chronos_py.wire import keys
 
-__all__ = ["participant_rules", "server_rules", "build_router_acl", "PARTICIPANT_MESSAGES"]
-
-#: message kinds named in the rules (zenoh 1.x names)
-PARTICIPANT_MESSAGES = ("put", "declare_subscriber", "liveliness_token",
-                        "declare_liveliness_subscriber", "liveliness_query", "reply")
+__all__ = ["participant_rules", "server_rules", "build_router_acl"]
 
 
 def _keys_in(session: str, pid: int) -> list[str]:
@@ -123,7 +118,3 @@ def build_router_acl(session: str, accounts: Mapping[str, Iterable[int]],
     return {"enabled": True, "default_permission": "deny", "rules": rules,
             "subjects": subjects, "policies": policies}
 
-
-def acl_json5(acl: Mapping[str, Any]) -> str:
-    """The ACL as a JSON string for ``zenoh.Config.insert_json5("access_control", ...)``."""
-    return json.dumps(acl)

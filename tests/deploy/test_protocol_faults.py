@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from deploy_helpers import BIN, cli_env, read_recording, start_server, start_synth, stop_all, wait_for_state
+from deploy_helpers import BIN, cli_env, read_recording, start_server, start_synth, stop_all
 
 pytestmark = [pytest.mark.integration, pytest.mark.slow]
 
