@@ -284,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.verbose:
             log.exception("fatal")
         print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
-        rc = 1
+        rc = 2 if type(e).__name__ == "PolicyError" else 1  # a bad --policy is a usage error
     finally:
         if synth is not None:
             try:

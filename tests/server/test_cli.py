@@ -85,3 +85,11 @@ def test_server_joins_an_existing_router_with_connect():
     m = re.search(r"accepted=(\d+)", out.stdout)
     assert m and int(m.group(1)) > 2 * 40, out.stdout
     assert synth.returncode == 0  # it saw the session's end and left
+
+
+def test_missing_policy_is_a_clear_error(tmp_path):
+    out = subprocess.run(SERVER + ["--listen", "tcp/127.0.0.1:0", "--no-multicast-scouting", "--avatar", "ca",
+                                   "--policy", str(tmp_path / "nope.pt"), "--duration", "1"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert "nope.pt" in out.stderr and "not found" in out.stderr
