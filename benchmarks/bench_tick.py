@@ -80,8 +80,6 @@ def main(argv=None) -> int:
                                         avatar=AvatarSpec(kind="naive"), trial_index=0))
             coord.set_state("trial", 0)
             time.sleep(1.0)  # warm-up
-            lat0 = len(coord.pacer.lateness)
-            proc0 = len(coord.proc_ns)
             missed0 = coord.pacer.missed
             coord.pacer.lateness = type(coord.pacer.lateness)(maxlen=int(args.seconds * args.hz) + 100)
             coord.proc_ns = type(coord.proc_ns)(maxlen=int(args.seconds * args.hz) + 100)

@@ -32,12 +32,11 @@ from typing import Callable
 
 import numpy as np
 
-from chronos_py.core.order import order_parameter
 from chronos_py.core.phase_estimation import (PhaseEstimatorParams, PhaseEstimatorState,
                                               estimator_step, init_state)
 from chronos_py.wire import keys
 from chronos_py.wire.codec import WireError, decode, encode
-from chronos_py.wire.messages import (TRIAL_STATES, X_LIMIT, Admission, AnswerAck, BallSlot,
+from chronos_py.wire.messages import (TRIAL_STATES, X_LIMIT, Admission, AnswerAck,
                                       ClockPing, ClockPong, ControlEvent, Presence, QuestionnaireAnswer,
                                       QuestionnairePrompt, QuestionOption, View)
 from chronos_py.wire.records import (AvatarState, LatencySample, PhaseEstimates, RejectedInput,
@@ -46,7 +45,7 @@ from chronos_py.wire.records import (AvatarState, LatencySample, PhaseEstimates,
 from .avatar import AvatarHost, load_policy_controller
 from .clock import ClockStats, ServerClock, TickPacer
 from .ingest import InputGate
-from .trial import AVATAR, Routing, TrialSpec, build_routing, from_setup
+from .trial import AVATAR, Routing, build_routing, from_setup
 
 log = logging.getLogger("chronos.server")
 

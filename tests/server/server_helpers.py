@@ -9,11 +9,10 @@ import time
 from collections import deque
 from pathlib import Path
 
-import pytest
 import zenoh
 
 from chronos_py.wire import ClockPing, ClockPong, View, decode, encode, keys
-from chronos_py.wire.zconfig import free_tcp_port, make_config
+from chronos_py.wire.zconfig import make_config
 
 
 def router_config(port: int) -> zenoh.Config:

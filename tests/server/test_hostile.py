@@ -4,7 +4,7 @@ import json
 import logging
 import threading
 import time
-from collections import Counter, defaultdict
+from collections import Counter
 
 import pytest
 import zenoh
