@@ -282,7 +282,7 @@ class SynthRunner:
     def __init__(self, humans: dict[int, HumanParams], zenoh_config, session: str = keys.DEFAULT_SESSION,
                  seed: int = 0, rate_hz: float = 40.0, duration_s: float | None = None,
                  exit_on_end: bool = True, answer_delay_s: float = 0.5,
-                 align_lead_ms: float | None = None):
+                 align_lead_ms: float | None = None, view_channel: bool = True):
         self.session_id = keys.check_session(session)
         self.cfg = zenoh_config
         self.rate_hz = rate_hz
@@ -293,6 +293,11 @@ class SynthRunner:
         #: sample waits ~that long for the tick instead of 0-25 ms; None: free-running 40 Hz
         self.align_ns = int(align_lead_ms * 1e6) if align_lead_ms is not None else None
         self._last_view_ns = 0
+        #: views through Zenoh FIFO channels drained by the 40 Hz loop (no Python callback per view:
+        #: far less GIL contention with many humans in one process; arrival = drain time, i.e.
+        #: quantized to the 25 ms step) instead of subscriber callbacks (exact arrival times)
+        self.view_channel = view_channel
+        self._view_subs: list = []
         self.humans = dict(humans)
         self.group = SynthGroup(humans, {pid: np.random.default_rng([seed, pid]) for pid in humans},
                                 1.0 / rate_hz)
@@ -318,7 +323,11 @@ class SynthRunner:
         try:
             for pid in self.humans:
                 self._pubs[pid] = self._z.declare_publisher(keys.hand(s, pid))
-                self._subs.append(self._z.declare_subscriber(keys.view(s, pid), self._on_view))
+                if self.view_channel:
+                    self._view_subs.append(self._z.declare_subscriber(
+                        keys.view(s, pid), zenoh.handlers.FifoChannel(256)))
+                else:
+                    self._subs.append(self._z.declare_subscriber(keys.view(s, pid), self._on_view))
                 self._subs.append(self._z.declare_subscriber(keys.prompt(s, pid), self._on_prompt))
                 self._subs.append(self._z.declare_subscriber(keys.ack(s, pid), self._on_ack))
                 self._subs.append(self._z.declare_subscriber(keys.clock_ping(s, pid), self._on_ping))
@@ -341,15 +350,31 @@ class SynthRunner:
                 sub.undeclare()
             except Exception:  # noqa: BLE001
                 pass
+        for sub in self._view_subs:
+            try:
+                sub.undeclare()
+            except Exception:  # noqa: BLE001
+                pass
+        self._view_subs.clear()
         self._tokens.clear()
         self._subs.clear()
         if self._z is not None:
             self._z.close()
             self._z = None
 
-    # callbacks: decode and queue, never block
-    def _on_view(self, sample) -> None:
+    def _drain_views(self) -> None:
+        """Take every queued view from the FIFO channels (channel mode; called by the loop)."""
         t = time.monotonic_ns()
+        for sub in self._view_subs:
+            while True:
+                sample = sub.try_recv()
+                if sample is None:
+                    break
+                self._on_view(sample, t)
+
+    # callbacks: decode and queue, never block
+    def _on_view(self, sample, t: int | None = None) -> None:
+        t = time.monotonic_ns() if t is None else t
         try:
             v = decode(sample.payload.to_bytes(), View, where=str(sample.key_expr))
         except WireError as e:
@@ -427,6 +452,8 @@ class SynthRunner:
                 break
             if self.exit_on_end and self.ended.is_set():
                 break
+            if self._view_subs:
+                self._drain_views()
             with self._lock:
                 xs = self.group.step(now)
                 due = [(q, d) for q, d in self._prompts.items() if not d["acked"] and d["next_ns"] <= now]
