@@ -1,7 +1,8 @@
 """Multi-host session over Linux network namespaces: one link cut mid-trial and restored.
 
-The server (``chronos-server``, embedded router, free session of 3 participants, recording,
-``--secrets``: user/password + ACL) runs in one namespace; three synthetic humans (``chronos-synth``) run each in their own namespace and
+The server (``chronos-server --protocol``: one 16 s trial of 3 participants with
+``participant_loss: continue``; embedded router, recording, ``--secrets``: user/password + ACL)
+runs in one namespace; three synthetic humans (``chronos-synth``) run each in their own namespace and
 connect over TCP across their veth link. Mid-trial, participant 2's link is taken down for 5 s
 (no reset is sent, like a pulled cable) and brought back. Both ends use a 2 s Zenoh lease
 (``--cfg transport/link/tx/lease:2000``: the standard flag) so the loss is noticed quickly, and
@@ -9,7 +10,7 @@ fast reconnection retries.
 
 Checked from the MCAP recording the server wrote:
 
-* the session goes on: the trial is not interrupted, the server's ticks run on through the cut
+* the session goes on: the trial is not interrupted (its /trial "stopped" event marks 2 missing), the server's ticks run on through the cut
   (no stall), and the server exits 0;
 * the gap is recorded as such: participant 2's presence goes false within lease + 1 s of the cut
   and true again after the link is back, and its hand samples have exactly one sequence-number
@@ -42,6 +43,20 @@ RETRY = ["--cfg", "connect/retry:{period_init_ms:250,period_max_ms:500,period_in
 CUT_AFTER_S = 3.0      # after the trial starts
 CUT_FOR_S = 5.0
 TRIAL_S = 16.0
+PROTOCOL = f"""\
+version: 1
+name: multihost
+description: one P trial of 3 participants on three hosts
+participants: 3
+seed: 1
+timing: {{trial_s: {TRIAL_S}, countdown_s: 1, rest_s: 0.5, wait_timeout_s: 40}}
+participant_loss: continue
+graphs: {{ring: {{kind: ring}}}}
+conditions:
+  P: {{graph: ring, questionnaire: false}}
+blocks:
+  - {{conditions: [P], repeats: 1, order: fixed}}
+"""
 
 
 def _read(path: Path):
@@ -90,15 +105,16 @@ def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, t
     secrets.write_text(yaml.safe_dump(generate_secrets([1, 2, 3], multi_user=None).model_dump(mode="json")))
     secrets.chmod(0o600)
     AUTH = ["--secrets", str(secrets)]
+    protocol = tmp_path / "lab.yaml"
+    protocol.write_text(PROTOCOL)
     server = lab.popen(lab.server_ns, [
-        str(BIN / "chronos-server"), "--participants", "3", "--avatar", "none", "--countdown", "1",
-        "--duration", str(TRIAL_S), "--wait-timeout", "40", "--record", str(rec_dir),
+        str(BIN / "chronos-server"), "--protocol", str(protocol), "--session", "lab", "--record", str(rec_dir),
         "--listen", "tcp/0.0.0.0:7447", *FAST, *AUTH], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True, env=env)
     line = server.stdout.readline()
     assert line.startswith("LISTENING"), line + server.stderr.read()
     synths = [lab.popen(ns, [
-        str(BIN / "chronos-synth"), "--participants", f"{k}-{k}", "--seed", "5",
+        str(BIN / "chronos-synth"), "--participants", f"{k}-{k}", "--seed", "5", "--session", "lab",
         "--connect", f"tcp/{lab.server_addr(k)}:7447", *FAST, *RETRY, *AUTH],
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=env)
         for k, ns in enumerate(lab.client_ns, start=1)]
@@ -130,6 +146,11 @@ def test_link_cut_mid_trial_is_a_recorded_gap_and_the_participant_rejoins(lab, t
     first_trial_ns = min(m.log_time_ns for m in rec["/phases"] if m.message["state"] == "trial")
     last_trial_ns = max(m.log_time_ns for m in rec["/phases"] if m.message["state"] == "trial")
     assert first_trial_ns < t_cut and last_trial_ns > t_restore + 1e9
+
+    # -- the protocol runner kept the trial (participant_loss: continue) and marked the loss
+    ends = [(m.message["trial_index"], m.message["event"], m.message["missing"]) for m in rec["/trial"]
+            if m.message["event"] in ("stopped", "aborted")]
+    assert ends == [(0, "stopped", [2])]
 
     # -- the gap is recorded: presence of 2 lost after the cut, back after the restore
     # (the synthetic humans leave by themselves on the "end" event: presence after the trial is ignored)
