@@ -20,6 +20,7 @@ SUBCOMMAND_MODULES: list[str] = [
     "chronos_py.studies.frequency_sweep",
     "chronos_py.studies.degree",
     "chronos_py.studies.delay",
+    "chronos_py.studies.networked_delay",
     "chronos_py.studies.all_cli",
 ]
 
