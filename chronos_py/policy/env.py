@@ -15,7 +15,8 @@ perceiving the others (the avatar included) ``delay_i`` steps late. The reward i
 new phases (paper: r_tot^2; ``mix2`` = |w e^{i theta_a~} + (1 - w) q_net|^2 rewards the humans'
 coherence and the avatar's alignment with their mean phase *as the humans perceive the avatar*,
 i.e. delayed by their reaction delay; ``align`` = r_net^2 - beta |arg(e^{i theta_a~} / q_net)| / pi
-penalizes that misalignment linearly). Episodes last ``episode_seconds``; they end by *truncation* (a time
+penalizes that misalignment linearly; ``r_tot2_perceived`` is r_tot^2 with the avatar's phase as
+the humans perceive it, = r_tot^2 without delays). Episodes last ``episode_seconds``; they end by *truncation* (a time
 limit), never termination.
 
 Groups of different sizes share one batch by padding to the largest size: absent humans have no
@@ -44,7 +45,7 @@ from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_ste
 
 from .kinds import KIND_HISTORY, KIND_PAPER, HistoryFeatures
 
-REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2", "align")
+REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2", "align", "r_tot2_perceived")
 GRAPH_KINDS: tuple[str, ...] = ("complete", "ring", "path", "star")
 
 Range = tuple[float, float]
@@ -78,7 +79,7 @@ class EnvConfig:
     avatar_theta0: Range | None = None            # None: drawn like the humans'
     omega_a0: Range = (0.0, 0.0)
     omega_bounds: tuple[float, float] = (-15.0, 15.0)
-    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net | mix2 | align
+    reward: str = "r_tot2"                        # r_tot2 | r_net2 | r_tot | r_net | mix2 | align | r_tot2_perceived
     reward_avatar_weight: float = 0.5             # w of the mix2 reward, beta of the align reward
     observation: str = "true"                     # true phases | "estimated" (Algorithm 1 on x = A cos theta)
     estimated_fraction: float = 1.0               # with "estimated": share of episodes that use it
@@ -265,7 +266,7 @@ class VecAvatarEnv:
         r_net, r_tot = self._order()
         return {"r_net": r_net, "r_tot": r_tot, "omega_a": self.omega_a.copy(), "k": self.k}
 
-    def _mix2(self, align: bool = False) -> np.ndarray:
+    def _mix2(self, align: bool = False, perceived_tot: bool = False) -> np.ndarray:
         """|w e^{i theta_a~} + (1 - w) q_net|^2: theta_a~ the avatar's phase as each human
         perceives it (``delay_i`` steps late), averaged over the humans; q_net their phasor.
         ``align``: r_net^2 - beta |arg(e^{i theta_a~} / q_net)| / pi instead (beta = w)."""
@@ -277,7 +278,7 @@ class VecAvatarEnv:
             idx = (self.k - self.delay[:, : self.n_max]) % self._L  # (B, n_max)
             seen_a = self._theta_hist[idx, np.arange(self.B)[:, None], -1]
             za = (np.exp(1j * seen_a) * self.active).sum(1) / self.n_h
-        w = self.cfg.reward_avatar_weight
+        w = self.cfg.reward_avatar_weight if not perceived_tot else 1.0 / (self.n_h + 1)
         if align:
             lag = np.abs(np.angle(za * np.conj(q_net)))
             return np.abs(q_net) ** 2 - w * lag / np.pi
@@ -317,8 +318,9 @@ class VecAvatarEnv:
             self._update_estimate()
         obs = self._observe()
         info = self._info()
-        if cfg.reward in ("mix2", "align"):
-            reward = self._mix2(align=cfg.reward == "align")
+        if cfg.reward in ("mix2", "align", "r_tot2_perceived"):
+            reward = self._mix2(align=cfg.reward == "align",
+                                perceived_tot=cfg.reward == "r_tot2_perceived")
         else:
             reward = {"r_tot2": info["r_tot"] ** 2, "r_net2": info["r_net"] ** 2,
                       "r_tot": info["r_tot"], "r_net": info["r_net"]}[cfg.reward]

@@ -96,3 +96,22 @@ def test_bad_config_is_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="actions"):
         env.step(np.array([0, 11]))
+
+
+def test_perceived_rewards():
+    # without delays r_tot2_perceived is exactly r_tot^2
+    env = VecAvatarEnv(EnvConfig(reward="r_tot2_perceived", n_humans=(2, 5)), 4)
+    env.reset(seed=0)
+    for _ in range(20):
+        _, r, _, _, info = env.step(np.full(4, 7))
+    assert np.allclose(r, info["r_tot"] ** 2)
+    # with a delay the humans perceive the avatar's phase of d steps ago
+    cfg = EnvConfig(reward="r_tot2_perceived", n_humans=(3, 3), delay_seconds=(0.1, 0.1))
+    env = VecAvatarEnv(cfg, 2)
+    env.reset(seed=1)
+    past = []
+    for _ in range(30):
+        _, r, *_ = env.step(np.full(2, 10))
+        past.append(env.theta[:, -1].copy())
+    z = (np.exp(1j * env.theta[:, :3]).sum(1) + np.exp(1j * past[-11])) / 4
+    assert np.allclose(r, np.abs(z) ** 2)
