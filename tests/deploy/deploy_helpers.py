@@ -22,11 +22,16 @@ def router_config(port: int | None = None) -> tuple[zenoh.Config, str]:
     return cfg, ep
 
 
-def client_config(ep: str) -> zenoh.Config:
+def client_config(ep: str, wait_ms: int = 0) -> zenoh.Config:
+    """A client config; ``wait_ms`` > 0 keeps retrying the first connection that long (for a
+    router in another process that may not accept yet)."""
     cfg = zenoh.Config()
     cfg.insert_json5("mode", '"client"')
     cfg.insert_json5("connect/endpoints", json.dumps([ep]))
     cfg.insert_json5("scouting/multicast/enabled", "false")
+    if wait_ms:
+        cfg.insert_json5("connect/timeout_ms", str(int(wait_ms)))
+        cfg.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
     return cfg
 
 
@@ -94,8 +99,12 @@ def start_synth(pid: int, endpoint: str, extra: list[str] = (), prefix: list[str
     """One synthetic human (``--participants pid-pid``) in its own process."""
     kw.setdefault("stdout", subprocess.DEVNULL)
     kw.setdefault("stderr", subprocess.PIPE)
+    # the server prints LISTENING before its router accepts (it loads policies first): keep trying
+    wait = ["--cfg", "connect/timeout_ms:30000"]
+    if not any("connect/retry" in str(a) for a in extra):
+        wait += ["--cfg", "connect/retry:{period_init_ms:100,period_max_ms:500,period_increase_factor:2}"]
     return subprocess.Popen([*prefix, str(BIN / "chronos-synth"), "--participants", f"{pid}-{pid}",
-                             "--seed", "5", "--connect", endpoint, "--no-multicast-scouting", *extra],
+                             "--seed", "5", "--connect", endpoint, "--no-multicast-scouting", *wait, *extra],
                             text=True, env=cli_env(), start_new_session=True, **kw)
 
 

@@ -52,8 +52,8 @@ def test_authenticated_session_and_impersonation_denied(tmp_path):
         procs += list(synths.values())
         watch = Collector()
         stop = threading.Event()
-        with zenoh.open(apply_client_auth(client_config(ep), secrets.participants[3])) as p3, \
-                zenoh.open(apply_client_auth(client_config(ep), secrets.participants[2])) as obs:
+        with zenoh.open(apply_client_auth(client_config(ep, 30000), secrets.participants[3])) as p3, \
+                zenoh.open(apply_client_auth(client_config(ep, 30000), secrets.participants[2])) as obs:
             obs.declare_subscriber(keys.view(S, 2), watch)
             token = p3.liveliness().declare_token(keys.presence(S, 3))
 

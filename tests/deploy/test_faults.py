@@ -69,9 +69,11 @@ def test_client_killed_mid_trial_presence_lost_within_1s_and_trial_goes_on(tmp_p
     for ph in after:    # the others go on; 2 is no longer counted as fresh input
         assert {1, 3} <= set(ph["participants"])
         assert 2 not in ph["participants"] or not ph["fresh"][ph["participants"].index(2)]
-    fresh_13 = np.mean([ph["fresh"][ph["participants"].index(p)] for ph in after for p in (1, 3)])
-    assert fresh_13 > 0.9
     hands = _hands(rec)
+    window_s = (t_last - lost[0]) / 1e9
+    for pid in (1, 3):     # their samples keep arriving at 40 Hz after the kill
+        n_after = sum(1 for _, t in hands[pid] if lost[0] < t <= t_last)
+        assert n_after >= 0.8 * 40 * window_s, (pid, n_after, window_s)
     for pid in (1, 3):
         assert _contiguous([s for s, _ in hands[pid]]), f"participant {pid} lost samples"
     assert max(t for _, t in hands[2]) <= lost[0]
@@ -84,6 +86,8 @@ SLOW_CONSUMER = textwrap.dedent("""
     cfg.insert_json5("mode", '"client"')
     cfg.insert_json5("connect/endpoints", json.dumps([endpoint]))
     cfg.insert_json5("scouting/multicast/enabled", "false")
+    cfg.insert_json5("connect/timeout_ms", "20000")      # the router may not accept yet
+    cfg.insert_json5("connect/retry", "{period_init_ms: 100, period_max_ms: 500, period_increase_factor: 2}")
     n = [0]
     def slow(sample):
         n[0] += 1

@@ -39,7 +39,8 @@ pytestmark = [pytest.mark.integration, pytest.mark.slow]
 BIN = Path(sys.executable).parent
 LEASE_MS = 2000
 FAST = ["--no-multicast-scouting", "--cfg", f"transport/link/tx/lease:{LEASE_MS}"]
-RETRY = ["--cfg", "connect/retry:{period_init_ms:250,period_max_ms:500,period_increase_factor:2}"]
+RETRY = ["--cfg", "connect/retry:{period_init_ms:250,period_max_ms:500,period_increase_factor:2}",
+         "--cfg", "connect/timeout_ms:30000"]   # LISTENING is printed before the router accepts
 CUT_AFTER_S = 3.0      # after the trial starts
 CUT_FOR_S = 5.0
 TRIAL_S = 16.0
