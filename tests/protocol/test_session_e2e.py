@@ -178,7 +178,8 @@ def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
     # (the synthetic humans publish with Zenoh's default congestion control, which drops a sample
     # rather than block: on this 2-core machine shared with other jobs (load ~6) we measured 0 %
     # for p1-p2 and up to ~5 % for p3-p5, in runs of 1-4 samples, all at the same seq numbers
-    # for p3-p5: drops at the synthetic humans' publisher, before the server. The bound below is
+    # for p3-p5: drops at the synthetic humans' publisher, before the server; 0 % for all five
+    # once the synthetic humans' step was vectorized (less CPU per tick). The bound below is
     # loose on purpose; the recorder itself is tested loss-free in tests/recording/.)
     gaps = check_hand_sequences(r)
     assert sorted(gaps) == [1, 2, 3, 4, 5]
