@@ -635,9 +635,10 @@ def run_protocol(coordinator, plan: SessionPlan, recorder, *, stop: threading.Ev
     say(f"chronos-server: session {plan.session_id}, protocol {plan.protocol.name} "
         f"({len(plan.schedule)} trials), recording {plan.recording_path}")
     if resume is not None:
+        where = ("nothing left to run" if plan.first_trial is None
+                 else f"starting at trial {plan.first_trial + 1}")
         say(f"chronos-server: resuming from {resume.source.name} (part {plan.part}): "
-            f"{len(resume.completed)} trials already done, starting at trial "
-            f"{(plan.first_trial or 0) + 1}")
+            f"{len(resume.completed)} trials already done, {where}")
         # carry the Solo estimates over into this file, so every part is self-contained
         now = coordinator.now_ns()
         for p, per in sorted(machine.solo.items()):
