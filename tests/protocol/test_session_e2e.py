@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from chronos_py.protocol.records import QuestionnaireResult, SessionEvent, SoloFrequency, TrialEvent
+from chronos_py.protocol.records import QuestionnaireResult, SessionEvent, TrialEvent
 from chronos_py.protocol.schedule import Schedule
 from chronos_py.recording import RecordingReader
 from chronos_py.resources import data_dir

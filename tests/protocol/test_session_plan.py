@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from chronos_py.protocol.records import SoloFrequency, TrialEvent
+from chronos_py.protocol.records import SoloFrequency
 from chronos_py.protocol.runner import SessionMachine
 from chronos_py.protocol.session import ResumeError, SessionRecorder, prepare_session
 from chronos_py.protocol.spec import ProtocolError
