@@ -43,6 +43,12 @@ DEFAULT_JITTER = 0.3
 MAX_LAG_S = 0.3
 
 
+
+def _nanmean(values) -> float:
+    """Mean ignoring NaN (e.g. rho of a trial shorter than T_w); NaN when nothing is left."""
+    v = np.asarray(values, dtype=float)
+    return float(np.nanmean(v)) if np.isfinite(v).any() else float("nan")
+
 def _clean(x):
     """JSON-safe: NaN/inf -> None, numpy -> python."""
     if isinstance(x, dict):
@@ -174,7 +180,7 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
             notes.extend(r.notes)
             reps[tr.index] = {"controller": r.controller, "values": r.values}
             per_trial[tr.index]["synthetic"] = {"controller": r.controller,
-                                                "mean": {k: float(np.nanmean(v)) for k, v in r.values.items()}}
+                                                "mean": {k: _nanmean(v) for k, v in r.values.items()}}
     elif replicate:
         notes.append("no replications: the coupling could not be estimated")
 
