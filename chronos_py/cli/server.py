@@ -225,10 +225,6 @@ def main(argv: list[str] | None = None) -> int:
         security.announce(sys.stderr)
 
     endpoint = loopback_endpoint(listen[0]) if listen else (connect[0] if connect else None)
-    if listen:
-        print(f"LISTENING {listen[0]}", flush=True)
-    else:
-        print(f"CONNECTED {', '.join(connect)}", flush=True)
     stop = threading.Event()
 
     def _on_signal(signum, _frame):
@@ -248,7 +244,6 @@ def main(argv: list[str] | None = None) -> int:
             from chronos_py.recording.writer import Recorder
             rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
             recorder = Recorder(rec_path, session_id=session)
-            print(f"recording to {rec_path}", flush=True)
         sink, live = _live_sink(args, recorder)
         coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
                             tick_hz=args.tick_hz, avatar_integration=args.avatar_integration,
@@ -259,6 +254,14 @@ def main(argv: list[str] | None = None) -> int:
             for name in plan.policies:
                 coord.preload_policy(plan.policy_path(name))
         with coord:
+            # Announced once the session (and the embedded router) is open, so a process that
+            # reads this line can connect at once.
+            if listen:
+                print(f"LISTENING {listen[0]}", flush=True)
+            else:
+                print(f"CONNECTED {', '.join(connect)}", flush=True)
+            if plan is None and recorder is not None:
+                print(f"recording to {recorder.path}", flush=True)
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
                 synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)

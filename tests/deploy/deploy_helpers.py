@@ -99,7 +99,7 @@ def start_synth(pid: int, endpoint: str, extra: list[str] = (), prefix: list[str
     """One synthetic human (``--participants pid-pid``) in its own process."""
     kw.setdefault("stdout", subprocess.DEVNULL)
     kw.setdefault("stderr", subprocess.PIPE)
-    # the server prints LISTENING before its router accepts (it loads policies first): keep trying
+    # the server prints LISTENING once its router is open; keep a connect timeout all the same
     wait = ["--cfg", "connect/timeout_ms:30000"]
     if not any("connect/retry" in str(a) for a in extra):
         wait += ["--cfg", "connect/retry:{period_init_ms:100,period_max_ms:500,period_increase_factor:2}"]
