@@ -212,6 +212,7 @@ def analyse_recording(path: Path, window_s: float = 5.0) -> dict:
     sess = load_session(path)
     per: dict[str, dict[str, list[float]]] = {c: {s: [] for s in SOURCES} for c in CONDITIONS}
     trials, skipped = [], 0
+    fresh = []  # per trial: fraction of (tick, human) with a new hand sample
     omega_end: dict[str, list[float]] = {c: [] for c in CONDITIONS}
     for tr in sess.trials:
         if not tr.complete or tr.condition not in per:
@@ -227,6 +228,8 @@ def analyse_recording(path: Path, window_s: float = 5.0) -> dict:
                 row["omega_a_end"] = float(w[-1])
                 row["omega_a_mean"] = float(w[len(w) // 2:].mean())
                 omega_end[tr.condition].append(float(w[len(w) // 2:].mean()))
+        row["fresh_fraction"] = float(np.mean(tr.fresh[:, :tr.n_humans])) if len(tr.tick) else float("nan")
+        fresh.append(row["fresh_fraction"])
         trials.append(row)
         for s in SOURCES:
             per[tr.condition][s].append(float(m[s].r_net))
@@ -240,7 +243,8 @@ def analyse_recording(path: Path, window_s: float = 5.0) -> dict:
                     "omega_a_second_half_mean": _mean(omega_end[c]) if omega_end[c] else None}
     tests = {f"{a}>{b}": {s: compare(per[a][s], per[b][s]) for s in SOURCES} for a, b in COMPARISONS}
     return {"recording": str(path), "session_id": sess.session_id, "truncated": sess.truncated,
-            "skipped_trials": skipped, "trials": trials, "conditions": conds, "tests": tests,
+            "skipped_trials": skipped, "fresh_fraction": _mean(fresh), "trials": trials,
+            "conditions": conds, "tests": tests,
             "notes": list(sess.notes)}
 
 
@@ -351,7 +355,10 @@ def render_markdown(result: dict) -> str:
         lines.append(f"| {tau} | {cell('P')} | {cell('CA')} | {cell('NA')} | {pt('CA>P')} | "
                      f"{pt('CA>NA')} | {pt('NA>P')} | {_f(c['CA']['omega_a_second_half_mean'], 2)} | "
                      f"{r['wall_s']:.0f} |")
-    lines += ["", "Check with the offline Hilbert phase:", "",
+    lines += ["", "Hand samples arrived fresh at " + ", ".join(
+        f"{_f(100 * r['fresh_fraction'], 1)} % (τ = {tau})" for tau, r in result["delays"].items())
+        + " of the (tick, human) slots of the trials.", ""]
+    lines += ["Check with the offline Hilbert phase:", "",
               "| τ (s) | P | CA | NA | CA>P p (MW) | CA>NA p (MW) | NA>P p (MW) |", "|---|---|---|---|---|---|---|"]
     for tau, r in result["delays"].items():
         c, t = r["conditions"], r["tests"]
