@@ -16,12 +16,13 @@ Wilcoxon-Mann-Whitney rank-sum test (``scipy.stats.mannwhitneyu(method="exact")`
 normality, exact for 10 vs 10 without ties); Welch's one-sided t-test is reported beside it. The
 signed-rank test of :mod:`chronos_py.analysis.stats` (which ``chronos-analyze`` applies to the
 paper's paired design) is not used because there is no pairing. Hypotheses: CA > P, CA > NA
-(the issue's bar is CA ≥ NA), NA > P.
+(the issue's bar is CA ≥ NA), NA > CA (evidence the CA is worse), NA > P.
 
 Outputs in ``--out``: ``summary.md``, ``summary.json`` (every per-trial value, the tests, the
 policy's name/kind/SHA-256, the wall time), and per τ the derived protocol/profile and the
 recording (``tau_<τ>/rec/*.mcap``) with the server's log. ``--quick`` = 1 trial of 3 s per
-condition (the test suite's smoke run). Exit status 0 (whatever the outcome of the tests), 1 if
+condition (the test suite's smoke run); ``--reanalyse`` re-reads the recordings of an earlier
+``--out`` and rewrites its summaries without running sessions. Exit status 0 (whatever the outcome of the tests), 1 if
 a session failed, 2 on bad arguments.
 """
 
@@ -49,7 +50,7 @@ DEFAULT_PROTOCOL = "delay_proof.yaml"
 DEFAULT_PROFILE = "synthetic_delayed.yaml"
 CONDITIONS: tuple[str, ...] = ("P", "CA", "NA")
 #: (condition, baseline) pairs tested one-sided "condition > baseline"
-COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "P"))
+COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "CA"), ("NA", "P"))
 SOURCES: tuple[str, ...] = ("recorded", "hilbert")
 #: bundled policies tried by ``--policy auto`` after any policy of the delay-robust kind
 AUTO_FALLBACK: tuple[str, ...] = ("ca_dqn.pt", "ca_dqn_paper.pt")
@@ -305,6 +306,23 @@ def run_study(out: str | Path, delays: Sequence[float] = (0.2,), policy: str = "
     return result
 
 
+def reanalyse(out: str | Path) -> dict:
+    """Re-read the recordings of an earlier :func:`run_study` output ``out`` and rewrite its
+    ``summary.json`` / ``summary.md`` (the sessions' wall times kept)."""
+    out = Path(out)
+    try:
+        result = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise FileNotFoundError(f"{out}: no readable summary.json of an earlier run: {exc}") from None
+    for tau, old in result["delays"].items():
+        res = analyse_recording(out / old["recording"])
+        res["wall_s"], res["recording"] = old.get("wall_s"), old["recording"]
+        result["delays"][tau] = res
+    (out / "summary.json").write_text(json.dumps(_clean(result), indent=2), encoding="utf-8")
+    (out / "summary.md").write_text(render_markdown(result), encoding="utf-8")
+    return result
+
+
 def _nominal_seconds(spec) -> float:
     from chronos_py.protocol.schedule import make_schedule
 
@@ -346,25 +364,26 @@ def render_markdown(result: dict) -> str:
              "Hilbert = offline Hilbert phase of the recorded hand positions. One-sided tests, "
              "independent samples: exact Mann-Whitney U (primary) and Welch t.", ""]
     lines += ["| τ (s) | P ⟨r_net⟩ | CA ⟨r_net⟩ | NA ⟨r_net⟩ | CA>P p (MW / Welch) | "
-              "CA>NA p (MW / Welch) | NA>P p (MW / Welch) | CA ω_a (2nd half) | wall (s) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "CA>NA p (MW / Welch) | NA>CA p (MW / Welch) | NA>P p (MW / Welch) | CA ω_a (2nd half) | wall (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for tau, r in result["delays"].items():
         c, t = r["conditions"], r["tests"]
         cell = lambda k: f"{_f(c[k]['recorded_mean'])} ± {_f(c[k]['recorded_std'])} (n={c[k]['n']})"
         pt = lambda k: f"{_p(t[k]['recorded']['mannwhitney_p'])} / {_p(t[k]['recorded']['welch_p'])}"
         lines.append(f"| {tau} | {cell('P')} | {cell('CA')} | {cell('NA')} | {pt('CA>P')} | "
-                     f"{pt('CA>NA')} | {pt('NA>P')} | {_f(c['CA']['omega_a_second_half_mean'], 2)} | "
-                     f"{r['wall_s']:.0f} |")
+                     f"{pt('CA>NA')} | {pt('NA>CA')} | {pt('NA>P')} | {_f(c['CA']['omega_a_second_half_mean'], 2)} | "
+                     f"{_f(r['wall_s'], 0)} |")
     lines += ["", "Hand samples arrived fresh at " + ", ".join(
         f"{_f(100 * r['fresh_fraction'], 1)} % (τ = {tau})" for tau, r in result["delays"].items())
         + " of the (tick, human) slots of the trials.", ""]
     lines += ["Check with the offline Hilbert phase:", "",
-              "| τ (s) | P | CA | NA | CA>P p (MW) | CA>NA p (MW) | NA>P p (MW) |", "|---|---|---|---|---|---|---|"]
+              "| τ (s) | P | CA | NA | CA>P p (MW) | CA>NA p (MW) | NA>CA p (MW) | NA>P p (MW) |",
+              "|---|---|---|---|---|---|---|---|"]
     for tau, r in result["delays"].items():
         c, t = r["conditions"], r["tests"]
         lines.append(f"| {tau} | " + " | ".join(f"{_f(c[k]['hilbert_mean'])} ± {_f(c[k]['hilbert_std'])}"
                                                for k in CONDITIONS)
-                     + " | " + " | ".join(_p(t[k]["hilbert"]["mannwhitney_p"]) for k in ("CA>P", "CA>NA", "NA>P"))
+                     + " | " + " | ".join(_p(t[k]["hilbert"]["mannwhitney_p"]) for k in ("CA>P", "CA>NA", "NA>CA", "NA>P"))
                      + " |")
     if result["failures"]:
         lines += ["", f"**{len(result['failures'])} session(s) failed**; see summary.json."]
@@ -399,11 +418,17 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="synthetic humans' seed (session i uses seed + i)")
     p.add_argument("--nice", type=int, default=0, help="run the sessions with nice -n N")
     p.add_argument("--timeout", type=float, default=None, help="per-session budget, s (default: 2x nominal + 120)")
+    p.add_argument("--reanalyse", action="store_true", help="re-read the recordings in --out, rewrite "
+                                                            "the summaries (no sessions)")
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
+    if args.reanalyse:
+        res = reanalyse(args.out)
+        print((Path(args.out) / "summary.md").read_text())
+        return 1 if res["failures"] else 0
     res = run_study(args.out, _delays(args.delays), policy=args.policy, protocol=args.protocol,
                     profile=args.profile, quick=args.quick, trials=args.trials, trial_s=args.trial_s,
                     seed=args.seed, nice=args.nice, timeout_s=args.timeout, progress=not args.no_progress)

@@ -83,6 +83,8 @@ def test_netdelay_quick_end_to_end(tmp_path):
     kinds = {t["condition"]: t["avatar"] for t in r["trials"]}
     assert kinds == {"P": "none", "CA": "ca", "NA": "naive"}
     # re-analysing the recording gives the same numbers (nothing hard-coded in the summary)
-    again = nd.analyse_recording(rec)
-    assert again["conditions"]["CA"]["recorded_mean"] == pytest.approx(r["conditions"]["CA"]["recorded_mean"])
+    again = nd.reanalyse(out)["delays"]["0.2"]
+    for c in nd.CONDITIONS:
+        assert again["conditions"][c]["recorded_mean"] == pytest.approx(r["conditions"][c]["recorded_mean"])
+    assert set(again["tests"]) == {"CA>P", "CA>NA", "NA>CA", "NA>P"}
     assert "| 0.2 |" in (out / "summary.md").read_text()
