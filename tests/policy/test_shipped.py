@@ -1,0 +1,28 @@
+"""The shipped policies load through the runtime, and their metadata is complete and coherent."""
+
+import numpy as np
+import pytest
+import yaml
+
+from chronos_py import resources
+from chronos_py.policy.runtime import load_policy
+from chronos_py.policy.trainer import TrainConfig
+
+
+@pytest.mark.parametrize("name,kind", [("ca_dqn_paper.pt", "ca_dqn_v1"), ("ca_dqn.pt", "ca_dqn_v1"),
+                                       ("ca_dqn_delay.pt", "ca_dqn_hist_v1")])
+def test_shipped_policy_loads_and_matches_its_config(name, kind):
+    pol = load_policy(name)
+    assert pol.kind == kind and pol.dt == 0.01 and pol.omega_bounds == (-15.0, 15.0)
+    cfg_file = resources.find("policies", name.replace(".pt", ".yaml"))
+    cfg = TrainConfig.from_dict(yaml.safe_load(cfg_file.read_text()))
+    # the metadata's training config is the shipped YAML (name and post-training evaluation length aside)
+    meta_cfg = dict(pol.metadata["training_config"], name=cfg.name, eval_seconds=cfg.eval_seconds)
+    assert TrainConfig.from_dict(meta_cfg) == cfg
+    assert pol.metadata["seed"] == cfg.seed
+    assert set(pol.metadata["evaluation"]["groups"]) == {"alderisio_g1", "alderisio_g2", "calabrese"}
+    ctrl = pol.make_controller()
+    ctrl.reset(2)
+    theta = np.tile(np.linspace(0, 1, 6), (2, 1))
+    omega = ctrl.step(theta, np.array([True] * 5 + [False]), 0.01)
+    assert omega.shape == (2,) and np.all(np.abs(omega) <= 0.5 + 1e-12)  # one step from 0
