@@ -65,9 +65,11 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
     if has_avatar:
         controller.reset(B)
         if avatar_observes is None:
-            avatar_observes = K[-1] > 0
-            if not avatar_observes.any():
-                avatar_observes = mask_h.copy()
+            # (n,) for shared gains, (B, n) for one gain matrix per group; an avatar coupled to
+            # nobody (a pacemaker) observes every human.
+            avatar_observes = K[..., -1, :] > 0
+            avatar_observes = np.where(avatar_observes.any(axis=-1, keepdims=True),
+                                       avatar_observes, mask_h)
         avatar_observes = np.asarray(avatar_observes, dtype=bool)
     delay_fn = None
     if callable(delay_steps):

@@ -61,3 +61,19 @@ def test_fixed_avatar_at_mean_frequency_improves_group1_sync():
     fixed = simulation.simulate_group(K1, np.full((1, 8), np.pi / 2), f, 10000, 0.01,
                                       controller=avatars.FixedFrequencyController(om.mean()))
     assert fixed.mean_r_net[0] > base.mean_r_net[0] + 0.05
+
+
+def test_default_observation_mask_with_one_gain_matrix_per_group():
+    """K (B, n, n): the avatar observes, per group, the humans it is coupled to."""
+    A = graphs.ring(4)
+    K = np.stack([kuramoto.coupling_matrix(graphs.with_avatar(A, att), 1.0) for att in ([0], [1, 2])])
+    seen = []
+
+    class Probe(avatars.FixedFrequencyController):
+        def step(self, theta, observed, dt):
+            seen.append(np.array(observed))
+            return super().step(theta, observed, dt)
+
+    simulation.simulate_group(K, np.zeros((2, 5)), lambda k: np.full((2, 4), 4.0), 1, 0.01,
+                              controller=Probe(4.0))
+    assert seen[0].tolist() == [[True, False, False, False, False], [False, True, True, False, False]]
