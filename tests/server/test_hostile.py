@@ -101,5 +101,7 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
     elapsed = t_after - t_before
     view_rate, tick_rate = (views_after - views_before) / elapsed, (ticks_after - ticks_before) / elapsed
     assert view_rate >= 0.9 * quiet[0] and view_rate >= 2 * 40 * 0.8, (view_rate, quiet)
-    assert tick_rate >= 0.95 * quiet[1], (tick_rate, quiet)
+    # the quiet window can read above 40 Hz when its start caught up skipped start-up deadlines
+    # (skipped ticks are counted): compare with the nominal rate at most
+    assert tick_rate >= 0.95 * min(quiet[1], 40.0), (tick_rate, quiet)
     assert missed_after - missed_before <= quiet[2] + 2
