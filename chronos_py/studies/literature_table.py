@@ -47,7 +47,7 @@ def sizes(quick: bool) -> dict:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(NAME, help="Table 1: % increase on the three literature groups")
+    p = sub.add_parser(NAME, help="Table 1: %% increase on the three literature groups")
     common.add_common_arguments(p)
     p.add_argument("--window", type=float, default=common.DEFAULT_WINDOW_S,
                    help="T_w of the group synchronization index (s, default %(default)s)")
