@@ -6,8 +6,12 @@ synthetic humans (chronos-synth, the real model: views decoded, Algorithm 1, Kur
 publishing) in other processes (one per 50 humans), or with ``--load raw`` from light publishers
 (sine positions, views counted but not decoded) that leave more of the two cores to the server. A size passes when, over the measurement
 window, the tick missed no deadline and at least 95 % of the nominal samples (N x 40 Hz) were
-accepted. Prints per size: missed deadlines, tick lateness p99, processing p50/p99, accepted
-rate, and finally the largest passing size per graph next to the original Chronos' 7.
+accepted. Prints per size: missed deadlines, tick lateness p99, server processing p50/p99 (tick
+start -> the last view handed to Zenoh), the whole tick's work p50/p99 (also the records and the
+periodic clock pings / admission / control traffic that follow the views), accepted rate, and
+finally the largest passing size per graph next to the original Chronos' 7. ``--sections``
+adds the mean time per section of the tick (ingest, estimator, avatar, order, views, records,
+periodic).
 
 The CA policy: ``--policy`` (a TorchScript file with its metadata), else the bundled
 ``ca_dqn.pt`` when it exists, else a hand-written phase-tracking TorchScript stand-in (the cost of
@@ -18,10 +22,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -104,7 +110,7 @@ def loadgen(port: int, lo: int, hi: int, seconds: float) -> None:
 
 
 def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per_proc: int,
-            load: str = "synth") -> dict:
+            load: str = "synth", sections: bool = False) -> dict:
     from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
     from chronos_py.wire.zconfig import free_tcp_port, make_config
 
@@ -137,11 +143,17 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             m0, a0, k0 = coord.pacer.missed, coord.gate.accepted, coord.tick
             coord.pacer.lateness.clear()
             coord.proc_ns.clear()
+            coord.views_ns.clear()
+            if sections:
+                coord.trace = deque(maxlen=100_000)
             t0 = time.monotonic()
             time.sleep(seconds)
             dt = time.monotonic() - t0
             late = np.asarray(coord.pacer.lateness, float)
             proc = np.asarray(coord.proc_ns, float)
+            views = np.asarray(coord.views_ns, float)
+            trace = list(coord.trace or [])
+            coord.trace = None
             missed = coord.pacer.missed - m0
             accepted = coord.gate.accepted - a0
             ticks = coord.tick - k0
@@ -155,10 +167,19 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
                 except subprocess.TimeoutExpired:
                     p.kill()
     rate = accepted / (n * 40.0 * dt)
+
+    def pct_ms(a, q):
+        return float(np.percentile(a, q)) / 1e6 if a.size else float("nan")
+
+    sec = {}
+    if trace:
+        for name in trace[0]:
+            sec[name] = float(np.mean([t.get(name, 0) for t in trace])) / 1e6
     return {"n": n, "graph": graph, "load": load, "present": present, "ticks": ticks, "missed": int(missed),
-            "late_p99_ms": float(np.percentile(late, 99)) / 1e6 if late.size else float("nan"),
-            "proc_p50_ms": float(np.percentile(proc, 50)) / 1e6 if proc.size else float("nan"),
-            "proc_p99_ms": float(np.percentile(proc, 99)) / 1e6 if proc.size else float("nan"),
+            "late_p99_ms": pct_ms(late, 99),
+            "views_p50_ms": pct_ms(views, 50), "views_p99_ms": pct_ms(views, 99),
+            "proc_p50_ms": pct_ms(proc, 50), "proc_p99_ms": pct_ms(proc, 99),
+            "sections_mean_ms": sec, "load_avg_1min": os.getloadavg()[0],
             "accepted_rate": rate, "rejected": rejected,
             "passed": bool(missed == 0 and rate >= 0.95 and present == n)}
 
@@ -174,6 +195,7 @@ def main(argv=None) -> int:
     ap.add_argument("--keep-going", action="store_true", help="do not stop a graph at its first failure")
     ap.add_argument("--load", choices=("synth", "raw"), default="synth",
                     help="synth: chronos-synth humans (default); raw: light sine publishers")
+    ap.add_argument("--sections", action="store_true", help="mean time per section of the tick")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--loadgen", nargs=4, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -189,12 +211,17 @@ def main(argv=None) -> int:
         for graph in args.graphs:
             best[graph] = 0
             for n in args.sizes:
-                r = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load)
+                r = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
+                            args.sections)
                 rows.append(r)
                 print(f"  {graph:8s} N={n:4d}  missed {r['missed']:4d}  late p99 {r['late_p99_ms']:7.3f} ms  "
-                      f"proc p50 {r['proc_p50_ms']:6.3f} ms p99 {r['proc_p99_ms']:7.3f} ms  "
+                      f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms  "
+                      f"whole tick p50 {r['proc_p50_ms']:6.3f} p99 {r['proc_p99_ms']:6.3f} ms  "
                       f"accepted {100 * r['accepted_rate']:5.1f} %  present {r['present']}  "
-                      f"{'PASS' if r['passed'] else 'FAIL'}", flush=True)
+                      f"load {r['load_avg_1min']:.1f}  {'PASS' if r['passed'] else 'FAIL'}", flush=True)
+                if r["sections_mean_ms"]:
+                    print("      sections (mean ms): " + "  ".join(
+                        f"{k} {v:.3f}" for k, v in r["sections_mean_ms"].items()), flush=True)
                 if r["passed"] and not failed.get(graph):
                     best[graph] = n  # every size up to n passed
                 if not r["passed"]:

@@ -167,7 +167,8 @@ class Coordinator:
         # stats
         self.tick = 0
         self.pacer: TickPacer | None = None
-        self.proc_ns: deque = deque(maxlen=4096)
+        self.proc_ns: deque = deque(maxlen=4096)  # whole tick (views, records, periodic traffic)
+        self.views_ns: deque = deque(maxlen=4096)  # "server processing": tick start -> last view put
         self.wait_ns: deque = deque(maxlen=16384)
         self.counts: Counter = Counter()
         self._last_stats_ns = 0
@@ -178,6 +179,7 @@ class Coordinator:
         self._token = None
         self.on_tick: Callable[[int], None] | None = None  # test/benchmark hook, runs in the tick thread
         self.tick_wake_mono_ns = 0  # monotonic ns at which the current tick started
+        self.trace: deque | None = None  # benchmark hook: set to a deque to get per-tick section times
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Coordinator":
@@ -403,6 +405,7 @@ class Coordinator:
         """Tick pacing, processing and input statistics (ns)."""
         lat = np.asarray(self.pacer.lateness if self.pacer else [], float)
         proc = np.asarray(self.proc_ns, float)
+        views = np.asarray(self.views_ns, float)
         wait = np.asarray(self.wait_ns, float)
 
         def pct(a, q):
@@ -412,6 +415,7 @@ class Coordinator:
             "ticks": self.tick, "missed_deadlines": self.pacer.missed if self.pacer else 0,
             "late_p50_ns": pct(lat, 50), "late_p99_ns": pct(lat, 99), "late_max_ns": pct(lat, 100),
             "proc_p50_ns": pct(proc, 50), "proc_p99_ns": pct(proc, 99),
+            "views_p50_ns": pct(views, 50), "views_p99_ns": pct(views, 99),
             "wait_p50_ns": pct(wait, 50), "wait_p99_ns": pct(wait, 99),
             "accepted": self.gate.accepted, "rejected": dict(self.gate.counts),
             "sink_errors": self._sink.errors, "sink_backlog": self._sink.q.qsize(),
@@ -570,11 +574,16 @@ class Coordinator:
             self._last_client_ns[rows] = cl
             self._last_recv_ns[rows] = rv
             self.wait_ns.extend((now - rv).tolist())
+        tr = self.trace
+        if tr is not None:
+            marks = [("ingest", time.monotonic_ns())]
         if n:
             dt_arg = dts if self.est_params.centre_time_constant_s is None else self.dt
             self._est = estimator_step(self._est, self._x, dt_arg, self.est_params, active=active)
         est = self._est
         live = (est.n_samples > 0) & ((now - self._last_recv_ns) < self.stale_ns) if n else np.zeros(0, bool)
+        if tr is not None:
+            marks.append(("estimator", time.monotonic_ns()))
         # ---- avatar
         routing = self._routing
         in_trial = state in BALL_STATES
@@ -585,6 +594,8 @@ class Coordinator:
             av_step = self._avatar.step(est.theta[rows], self._m_obs & lv, est.amp_p_pos[rows],
                                         est.amp_p_neg[rows], self._m_amp & lv)
             self._avatar_x = av_step.x
+        if tr is not None:
+            marks.append(("avatar", time.monotonic_ns()))
         # ---- order parameters over the trial's live network humans (the replaced one excluded)
         r_net = r_tot = math.nan
         if routing is not None and len(self._m_rows):
@@ -601,8 +612,12 @@ class Coordinator:
                         self._order_sum += (r_net, r_tot)
                         self._order_n += 1
         self.last_r = (r_net, r_tot)
+        if tr is not None:
+            marks.append(("order", time.monotonic_ns()))
         # ---- views
         self._publish_views(k, now, state, trial_index, live)
+        if tr is not None:
+            marks.append(("views", time.monotonic_ns()))
         # ---- records
         if n:
             pids = list(self._pids)
@@ -616,8 +631,16 @@ class Coordinator:
                 omega=av_step.omega, x=av_step.x, amp_pos=av_step.amp_pos, amp_neg=av_step.amp_neg,
                 substeps=av_step.substeps, action=av_step.action, delta_omega=av_step.delta_omega,
                 q_values=av_step.q_values, xi=av_step.xi), now)
+        if tr is not None:
+            marks.append(("records", time.monotonic_ns()))
         # ---- periodic: control, admission, pings, prompts, stats
         self._periodic(now)
+        if tr is not None:
+            marks.append(("periodic", time.monotonic_ns()))
+            out, t = {}, wake_mono
+            for name, m in marks:
+                out[name], t = m - t, m
+            tr.append(out)
 
     def _publish_views(self, k: int, now: int, state: str, trial_index, live: np.ndarray) -> None:
         routing = self._routing
@@ -656,6 +679,7 @@ class Coordinator:
             pub.put(payload)
             if self.record_views and self._sink.sink is not None:
                 self._sink.put(keys.TOPIC_VIEW, _lazy_view_bytes(payload), now)
+        self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
         self.counts["views_sent"] += len(self._present)
 
     def _periodic(self, now: int) -> None:
