@@ -7,6 +7,12 @@ coupling normalization, the training config, seed, git commit, evaluation summar
 ``<out>.curves.csv`` and ``<out>.curves.png``. The YAML holds the fields of
 :class:`chronos_py.policy.trainer.TrainConfig` (``env:`` the fields of
 :class:`chronos_py.policy.env.EnvConfig`); ``--seed`` / ``--episodes`` override them.
+
+A YAML with ``algorithm: cem_lead`` trains the delay-compensating avatar (kind ``ca_lead_v1``,
+:mod:`chronos_py.policy.lead_trainer`) by the cross-entropy method instead
+(``--episodes`` then overrides the number of generations):
+
+    chronos-train --config policies/ca_lead.yaml --out policies/ca_lead.pt
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ import yaml
 
 
 def load_config(path: str | Path, **overrides):
+    from chronos_py.policy.lead_trainer import LeadTrainConfig
     from chronos_py.policy.trainer import TrainConfig
 
     p = Path(path)
@@ -29,6 +36,15 @@ def load_config(path: str | Path, **overrides):
         raise ValueError(f"{p}: not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{p}: the config must be a mapping of TrainConfig fields")
+    if raw.get("algorithm") == "cem_lead":
+        if overrides.get("episodes") is not None:
+            overrides["generations"] = overrides.pop("episodes")
+        overrides.pop("episodes", None)
+        raw.update({k: v for k, v in overrides.items() if v is not None})
+        try:
+            return LeadTrainConfig.from_dict(raw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{p}: {exc}") from None
     raw.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return TrainConfig.from_dict(raw)
@@ -60,23 +76,27 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-train: error: {exc}", file=sys.stderr)
         return 2
     from chronos_py.policy.export import build_metadata, save_policy
+    from chronos_py.policy.lead_trainer import LeadTrainConfig
     from chronos_py.policy.trainer import train, write_curves
 
-    res = train(cfg, progress=not args.no_progress)
-    summary = {"episodes": len(res.curves), "transitions": res.transitions,
-               "gradient_steps": res.gradient_steps, "wall_seconds": round(res.wall_seconds, 2),
-               "last_50_mean_r_net": float(sum(c["mean_r_net"] for c in res.curves[-50:]) / min(50, len(res.curves)))}
-    meta = build_metadata(kind=cfg.env.kind, dt=cfg.env.dt, omega_bounds=cfg.env.omega_bounds,
-                          normalization=cfg.env.normalization, training_config=cfg.to_dict(),
-                          seed=cfg.seed, name=out.stem,
-                          input_contract={"history_length": cfg.env.history_length,
-                                          "history_stride": cfg.env.history_stride},
-                          training_summary=summary)
-    save_policy(res.network, out, meta)
-    write_curves(res.curves, out.with_suffix(".curves.csv"), out.with_suffix(".curves.png"),
-                 title=f"{out.stem} (seed {cfg.seed})")
-    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({res.gradient_steps} gradient steps)",
-          file=sys.stderr)
+    if isinstance(cfg, LeadTrainConfig):
+        _train_lead(cfg, out, progress=not args.no_progress)
+    else:
+        res = train(cfg, progress=not args.no_progress)
+        summary = {"episodes": len(res.curves), "transitions": res.transitions,
+                   "gradient_steps": res.gradient_steps, "wall_seconds": round(res.wall_seconds, 2),
+                   "last_50_mean_r_net": float(sum(c["mean_r_net"] for c in res.curves[-50:]) / min(50, len(res.curves)))}
+        meta = build_metadata(kind=cfg.env.kind, dt=cfg.env.dt, omega_bounds=cfg.env.omega_bounds,
+                              normalization=cfg.env.normalization, training_config=cfg.to_dict(),
+                              seed=cfg.seed, name=out.stem,
+                              input_contract={"history_length": cfg.env.history_length,
+                                              "history_stride": cfg.env.history_stride},
+                              training_summary=summary)
+        save_policy(res.network, out, meta)
+        write_curves(res.curves, out.with_suffix(".curves.csv"), out.with_suffix(".curves.png"),
+                     title=f"{out.stem} (seed {cfg.seed})")
+        print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({res.gradient_steps} gradient steps)",
+              file=sys.stderr)
     if cfg.eval_seconds > 0:
         from chronos_py.policy.export import update_metadata
         from chronos_py.studies.evaluate_policy import evaluate_policy_file
@@ -86,6 +106,31 @@ def main(argv: list[str] | None = None) -> int:
         update_metadata(out, evaluation=report["summary"])
         print(json.dumps(report["summary"], indent=2))
     return 0
+
+
+def _train_lead(cfg, out: Path, progress: bool) -> None:
+    """CEM search of the ca_lead_v1 parameters; writes the .pt, .json and a generation log CSV."""
+    from chronos_py.core.avatars import OMEGA_BOUNDS
+    from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
+    from chronos_py.policy.kinds import KIND_LEAD
+    from chronos_py.policy.lead_trainer import train_lead
+    from chronos_py.studies.common import write_csv
+
+    res = train_lead(cfg, progress=progress, log=lambda m: print(m, file=sys.stderr))
+    params = res.params.to_dict()
+    summary = {"generations": len(res.history), "population": cfg.population,
+               "groups_per_generation": cfg.groups_per_generation,
+               "episode_seconds": cfg.episode_seconds, "wall_seconds": round(res.wall_seconds, 2),
+               "last_generation": res.history[-1] if res.history else None}
+    meta = build_metadata(kind=KIND_LEAD, dt=cfg.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
+                          training_config=cfg.to_dict(), seed=cfg.seed, name=out.stem,
+                          training_summary=summary, lead_params=params)
+    save_policy(LeadLaw(params["gain"]), out, meta)
+    rows = [{k: v for k, v in h.items() if k != "mean"} | {f"mean_{k}": v for k, v in h["mean"].items()}
+            for h in res.history]
+    write_csv(out.with_suffix(".curves.csv"), rows)
+    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({len(res.history)} generations)",
+          file=sys.stderr)
 
 
 if __name__ == "__main__":

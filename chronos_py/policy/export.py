@@ -18,7 +18,7 @@ import torch
 
 from chronos_py.core.avatars import ACTIONS
 
-from .kinds import INPUT_CONTRACTS, KIND_PAPER
+from .kinds import INPUT_CONTRACTS, KIND_LEAD, KIND_PAPER
 
 METADATA_VERSION = 1
 
@@ -48,12 +48,45 @@ def script_module(module: torch.nn.Module) -> torch.jit.ScriptModule:
         return torch.jit.script(module.eval())
 
 
+class LeadLaw(torch.nn.Module):
+    """The ``ca_lead_v1`` module: (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta] -> (B, 1) omega_a,
+    omega_a = omega_hat + gain * wrap(delta - arg q_a) (rad/s), wrap to (-pi, pi]."""
+
+    def __init__(self, gain: float):
+        super().__init__()
+        self.register_buffer("gain", torch.tensor([float(gain)], dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e = x[:, 3] - x[:, 0]
+        e = -(torch.remainder(-e + torch.pi, 2.0 * torch.pi) - torch.pi)  # wrap to (-pi, pi]
+        return (x[:, 2] + self.gain * e).unsqueeze(1)
+
+
 def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],
                    normalization: str, training_config: dict, seed: int, name: str,
                    input_contract: dict | None = None, evaluation: dict | None = None,
-                   training_summary: dict | None = None, commit: str | None = None) -> dict:
+                   training_summary: dict | None = None, commit: str | None = None,
+                   lead_params: dict | None = None) -> dict:
     contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
     contract.update(input_contract or {})
+    if kind == KIND_LEAD:
+        if lead_params is None:
+            raise ValueError("a ca_lead_v1 policy needs lead_params")
+        return {
+            "metadata_version": METADATA_VERSION,
+            "name": name,
+            "kind": kind,
+            "input_contract": contract,
+            "lead_params": lead_params,
+            "dt": float(dt),
+            "omega_bounds": [float(omega_bounds[0]), float(omega_bounds[1])],
+            "coupling_normalization": normalization,
+            "seed": int(seed),
+            "git_commit": commit or git_commit(),
+            "training_config": training_config,
+            "training_summary": training_summary or {},
+            "evaluation": evaluation,
+        }
     return {
         "metadata_version": METADATA_VERSION,
         "name": name,

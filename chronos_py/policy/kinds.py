@@ -13,6 +13,14 @@ current step followed by the states of the H - 1 previous *decision points*, spa
 ``history_stride`` steps apart (oldest last): [xi(k), xi(k - s), ..., xi(k - (H-1) s)]. Before enough
 steps have passed the missing entries repeat the oldest available state. ``H`` and ``s`` are in
 the metadata (``input_contract.history_length``, ``input_contract.history_stride``).
+
+``ca_lead_v1`` (delay-compensating, issue 10; :mod:`chronos_py.core.lead`): input (B, 4) =
+[arg q_a (rad), 1 - |q_a|, omega_hat (rad/s, the naive avatar's estimate of the observed humans'
+frequency), delta (rad, the lead the avatar wants on the group, dither included)]; output (B, 1) =
+omega_a (rad/s, before the omega bounds). The lead is adapted online by extremum seeking on the
+observed humans' coherence with the parameters in the metadata field ``lead_params``
+(:class:`chronos_py.core.lead.LeadParams`); the module holds the tracking law
+omega_a = omega_hat + gain * wrap(delta - arg q_a) with the same ``gain``. No ``actions``.
 """
 
 from __future__ import annotations
@@ -26,7 +34,9 @@ from chronos_py.core.avatars import (ACTIONS, OMEGA_BOUNDS, CAController, QFunct
 
 KIND_PAPER = "ca_dqn_v1"
 KIND_HISTORY = "ca_dqn_hist_v1"
-KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
+KIND_LEAD = "ca_lead_v1"
+KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD)
+DQN_KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
 
 INPUT_CONTRACTS: dict[str, str] = {
     KIND_PAPER: "float32 (B, 3) = [arg q_a (rad), 1 - |q_a|, omega_a (rad/s)], raw; "
@@ -34,7 +44,18 @@ INPUT_CONTRACTS: dict[str, str] = {
                 "output (B, 11) Q-values for actions in order",
     KIND_HISTORY: "float32 (B, 3*H) = [xi(k), xi(k-s), ..., xi(k-(H-1)s)], each xi as ca_dqn_v1, "
                   "missing history repeats the oldest available; output (B, 11) Q-values",
+    KIND_LEAD: "float32 (B, 4) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad)]; "
+               "output (B, 1) omega_a (rad/s); lead adapted by extremum seeking (lead_params)",
 }
+
+
+def output_dim(kind: str) -> int:
+    """Number of outputs per state of a policy of ``kind``: 11 Q-values, or 1 frequency."""
+    if kind in DQN_KINDS:
+        return 11
+    if kind == KIND_LEAD:
+        return 1
+    raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
 
 def input_dim(kind: str, contract: dict | None = None) -> int:
@@ -43,6 +64,8 @@ def input_dim(kind: str, contract: dict | None = None) -> int:
         return 3
     if kind == KIND_HISTORY:
         return 3 * int((contract or {}).get("history_length", 0))
+    if kind == KIND_LEAD:
+        return 4
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
 
@@ -112,8 +135,16 @@ class HistoryCAController:
 
 def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
                     bounds: tuple[float, float], contract: dict | None = None,
-                    initial_omega: float = 0.0):
-    """The avatar controller for a policy of ``kind`` (core controller protocol)."""
+                    initial_omega: float = 0.0, lead_params: dict | None = None):
+    """The avatar controller for a policy of ``kind`` (core controller protocol).
+
+    ``q_function`` is the module as a numpy callable (B, input_dim) -> (B, output_dim)."""
+    if kind == KIND_LEAD:
+        from chronos_py.core.lead import LeadParams, LeadSeekingController
+
+        return LeadSeekingController(LeadParams.from_dict(lead_params or {}), bounds=bounds,
+                                     initial_omega=initial_omega,
+                                     law=lambda x: np.asarray(q_function(x), float)[:, 0])
     if kind == KIND_PAPER:
         return CAController(q_function, actions=np.asarray(actions, float).copy(), bounds=bounds,
                             initial_omega=initial_omega)

@@ -23,11 +23,14 @@ from chronos_py.core.avatars import ACTIONS
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
-from .kinds import KINDS, input_dim, make_controller
+from .kinds import DQN_KINDS, KIND_LEAD, KINDS, input_dim, make_controller, output_dim
 
-REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "actions", "dt", "omega_bounds",
+REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bounds",
                                     "coupling_normalization", "training_config", "seed",
                                     "git_commit")
+# per kind, on top of REQUIRED_FIELDS
+KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hist_v1": ("actions",),
+                                           KIND_LEAD: ("lead_params",)}
 
 
 class PolicyError(ValueError):
@@ -48,6 +51,16 @@ def validate_metadata(meta: object, where: Path) -> dict:
     kind = meta["kind"]
     if kind not in KINDS:
         _fail(where, f"unknown kind {kind!r} (known: {', '.join(KINDS)})")
+    missing = [k for k in KIND_FIELDS.get(kind, ()) if k not in meta]
+    if missing:
+        _fail(where, f"metadata of a {kind} policy lacks field(s) {', '.join(missing)}")
+    if kind == KIND_LEAD:
+        from chronos_py.core.lead import LeadParams
+
+        try:
+            LeadParams.from_dict(meta["lead_params"]).validate()
+        except (TypeError, ValueError, AttributeError) as exc:
+            _fail(where, f"lead_params invalid: {exc}")
     contract = meta["input_contract"]
     if not isinstance(contract, dict):
         _fail(where, "input_contract must be an object")
@@ -57,7 +70,7 @@ def validate_metadata(meta: object, where: Path) -> dict:
         _fail(where, f"input_contract inconsistent with kind {kind!r}: {exc}")
     if dim <= 0:
         _fail(where, f"input_contract gives input dimension {dim} for kind {kind!r}")
-    acts = meta["actions"]
+    acts = meta.get("actions", [float(a) for a in ACTIONS])
     if (not isinstance(acts, list) or len(acts) != len(ACTIONS)
             or not np.allclose(np.asarray(acts, float), ACTIONS, atol=1e-9)):
         _fail(where, f"actions must be {[float(a) for a in ACTIONS]} in that order, got {acts!r}")
@@ -96,7 +109,11 @@ class Policy:
 
     @property
     def actions(self) -> np.ndarray:
-        return np.asarray(self.metadata["actions"], dtype=float)
+        return np.asarray(self.metadata.get("actions", ACTIONS), dtype=float)
+
+    @property
+    def output_dim(self) -> int:
+        return output_dim(self.kind)
 
     @property
     def omega_bounds(self) -> tuple[float, float]:
@@ -116,7 +133,9 @@ class Policy:
         return self.metadata.get("name", self.path.stem)
 
     def q_values(self, xi: np.ndarray) -> np.ndarray:
-        """Q-values (B, 11) float32 for states ``xi`` (B, input_dim) (or (input_dim,) -> (1, 11))."""
+        """The module's output (B, output_dim) float32 for inputs ``xi`` (B, input_dim) (or
+        (input_dim,) -> (1, output_dim)): Q-values (B, 11) for the DQN kinds, omega_a (B, 1) for
+        ``ca_lead_v1``."""
         import torch
 
         x = np.asarray(xi, dtype=np.float32)
@@ -131,7 +150,8 @@ class Policy:
     def make_controller(self, initial_omega: float = 0.0):
         """A fresh avatar controller (reset(batch), step(theta, observed, dt) -> omega_a (B,))."""
         return make_controller(self.kind, self.q_values, self.actions, self.omega_bounds,
-                               self.metadata["input_contract"], initial_omega)
+                               self.metadata["input_contract"], initial_omega,
+                               lead_params=self.metadata.get("lead_params"))
 
 
 def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
@@ -169,6 +189,25 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
         out = pol.q_values(np.zeros((2, pol.input_dim), np.float32))
     except Exception as exc:  # noqa: BLE001
         _fail(p, f"module does not accept float32 (B, {pol.input_dim}) input: {exc}")
-    if out.shape != (2, len(ACTIONS)):
-        _fail(p, f"module returns shape {out.shape[1:]} per state, metadata says {len(ACTIONS)} actions")
+    if out.shape != (2, pol.output_dim):
+        _fail(p, f"module returns shape {out.shape[1:]} per state, a {pol.kind} policy must give "
+                 f"{pol.output_dim}")
+    if pol.kind == KIND_LEAD:
+        _check_lead_module(pol)
     return pol
+
+
+def _check_lead_module(pol: Policy) -> None:
+    """The module must compute the documented law with the metadata's gain (on probe inputs)."""
+    from chronos_py.core.angles import wrap
+    from chronos_py.core.lead import LeadParams
+
+    gain = float(np.mean(LeadParams.from_dict(pol.metadata["lead_params"]).gain))
+    rng = np.random.default_rng(0)
+    x = np.column_stack([rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 1, 16),
+                         rng.uniform(0, 10, 16), rng.uniform(-0.5, 2.0, 16)]).astype(np.float32)
+    want = x[:, 2].astype(float) + gain * wrap(x[:, 3].astype(float) - x[:, 0].astype(float))
+    got = pol.q_values(x)[:, 0].astype(float)
+    if not np.allclose(got, want, atol=1e-3):
+        _fail(pol.path, f"module disagrees with omega_hat + gain * wrap(delta - arg q_a) for "
+                        f"lead_params.gain = {gain:.4g} (max error {np.max(np.abs(got - want)):.3g} rad/s)")

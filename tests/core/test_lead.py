@@ -1,0 +1,107 @@
+"""The delay-compensating avatar (core.lead): naive limit, lead locking, drift-free seeking."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from chronos_py.core import graphs
+from chronos_py.core.angles import wrap
+from chronos_py.core.avatars import NaiveController
+from chronos_py.core.lead import LeadParams, LeadSeekingController
+from chronos_py.core.simulation import simulate_group
+
+NAIVE_LIKE = dict(gain=0.0, dither=0.0, step=0.0, decay=0.0, lead0=0.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 6))
+def test_without_tracking_and_seeking_it_is_the_naive_avatar(seed, n):
+    rng = np.random.default_rng(seed)
+    lead = LeadSeekingController(LeadParams(**NAIVE_LIKE))
+    naive = NaiveController()
+    lead.reset(3)
+    naive.reset(3)
+    theta = rng.uniform(-np.pi, np.pi, (3, n + 1))
+    observed = np.r_[np.ones(n, bool), False]
+    for _ in range(20):
+        theta = wrap(theta + 0.01 * rng.uniform(2, 6, theta.shape))
+        np.testing.assert_allclose(lead.step(theta, observed, 0.01), naive.step(theta, observed, 0.01))
+
+
+@pytest.mark.parametrize("delta", [0.0, 0.5, 1.2])
+def test_locks_at_the_requested_lead_on_a_free_oscillator(delta):
+    """One uncoupled human at 4 rad/s: the avatar settles delta ahead of it (arg q_a -> delta)."""
+    ctrl = LeadSeekingController(LeadParams(gain=3.0, dither=0.0, step=0.0, decay=0.0, lead0=delta))
+    ctrl.reset(1)
+    th_h, th_a, dt = 0.0, 2.0, 0.01
+    for _ in range(3000):
+        w = ctrl.step(np.array([[th_h, th_a]]), np.array([True, False]), dt)[0]
+        th_h = float(wrap(th_h + 4.0 * dt))
+        th_a = float(wrap(th_a + w * dt))
+    assert abs(float(wrap(th_a - th_h - delta))) < 0.05
+
+
+def test_slope_estimate_ignores_a_linear_drift_of_r():
+    """Open loop: the humans' coherence ramps up linearly whatever the avatar does; a drift-free
+    slope estimate leaves the lead where it started (a naive two-point estimate would not)."""
+    p = LeadParams(gain=2.0, dither=0.3, window_s=1.0, step=5.0, decay=0.0, lead0=0.4)
+    ctrl = LeadSeekingController(p)
+    ctrl.reset(1)
+    dt, T = 0.01, 30.0
+    for k in range(int(T / dt)):
+        t = k * dt
+        r = 0.2 + 0.7 * t / T                       # coherence of two humans = cos(spread / 2)
+        half = math.acos(r)
+        theta = np.array([[4.0 * t + half, 4.0 * t - half, 0.0]])
+        ctrl.step(wrap(theta), np.array([True, True, False]), dt)
+    assert ctrl.windows[0] >= 25
+    assert abs(ctrl.lead[0] - 0.4) < 0.02
+
+
+def test_seeks_a_lead_when_the_humans_react_late():
+    """Five weakly coupled humans who see everything 0.3 s late: the lead grows from 0 and the
+    group ends more coherent than with the naive avatar (same noise)."""
+    n, dt, steps = 5, 0.01, 15_000
+    K = 0.25 * graphs.with_avatar(graphs.ring(n))
+    means = np.array([4.2, 4.4, 4.6, 4.3, 3.3])
+
+    def run(ctrl, seed=3):
+        rng = np.random.default_rng(seed)
+        freq = lambda k: means[None] + 0.3 * rng.standard_normal((2, n))  # noqa: E731
+        res = simulate_group(K, np.full((2, n + 1), np.pi / 2), freq, steps, dt, ctrl,
+                             delay_steps=np.full(n, 30))
+        return res.mean_r_net.mean()
+
+    seeker = LeadSeekingController(LeadParams(lead0=0.0))
+    r_seek = run(seeker)
+    r_naive = run(NaiveController())
+    assert seeker.lead.mean() > 0.5
+    assert r_seek > r_naive + 0.02
+
+
+def test_per_row_parameters_and_set_lead():
+    p = LeadParams(gain=np.array([0.0, 2.0]), dither=0.0, step=0.0, lead0=np.array([0.0, 0.8]))
+    ctrl = LeadSeekingController(p)
+    assert ctrl.lead.tolist() == [0.0, 0.8]
+    ctrl.set_lead(5.0)  # clipped to lead_max
+    assert ctrl.lead.tolist() == [p.lead_max, p.lead_max]
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.fixed_dictionaries({"gain": st.floats(0, 20), "dither": st.floats(0, 1),
+                              "window_s": st.floats(0.1, 20), "step": st.floats(0, 20),
+                              "decay": st.floats(0, 1), "lead0": st.floats(-0.2, 1.6)}))
+def test_params_round_trip(d):
+    p = LeadParams(**d).validate()
+    assert LeadParams.from_dict(p.to_dict()) == p
+
+
+@pytest.mark.parametrize("bad", [{"gain": -1.0}, {"window_s": 0.0}, {"dither": float("nan")},
+                                 {"lead_min": 1.0, "lead_max": 0.0}])
+def test_invalid_params_are_rejected(bad):
+    with pytest.raises(ValueError):
+        LeadParams(**bad).validate()
+    with pytest.raises(ValueError, match="unknown"):
+        LeadParams.from_dict({"gian": 1.0})

@@ -1,0 +1,104 @@
+"""ca_lead_v1: a real TorchScript lead law saved, loaded back and run as the avatar controller;
+the CEM trainer on a tiny budget; chronos-train on a cem_lead YAML."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from chronos_py.core.angles import wrap
+from chronos_py.core.lead import LeadParams, LeadSeekingController
+from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
+from chronos_py.policy.kinds import KIND_LEAD
+from chronos_py.policy.lead_trainer import LeadTrainConfig, train_lead
+from chronos_py.policy.runtime import PolicyError, load_policy
+
+PARAMS = LeadParams(gain=1.5, dither=0.2, window_s=2.0, step=1.0, decay=0.001, lead0=0.3)
+
+
+def _save(tmp_path, params=PARAMS, module_gain=None, drop=None):
+    meta = build_metadata(kind=KIND_LEAD, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={"algorithm": "cem_lead"}, seed=1, name="lead",
+                          lead_params=params.to_dict())
+    if drop:
+        meta.pop(drop)
+    path, mp = save_policy(LeadLaw(params.gain if module_gain is None else module_gain),
+                           tmp_path / "lead.pt", meta)
+    return path, mp
+
+
+def test_scripted_law_matches_the_numpy_controller(tmp_path):
+    path, _ = _save(tmp_path)
+    pol = load_policy(path)
+    assert pol.kind == KIND_LEAD and pol.input_dim == 4 and pol.output_dim == 1
+    x = np.array([[np.pi - 0.1, 0.2, 4.0, -np.pi + 0.1]], np.float32)
+    want = 4.0 + 1.5 * wrap(x[0, 3] - x[0, 0])  # wraps across the branch cut: +0.2 rad
+    assert pol.q_values(x)[0, 0] == pytest.approx(want, abs=1e-4)
+
+    rng = np.random.default_rng(0)
+    ctrl_pt = pol.make_controller()
+    ctrl_np = LeadSeekingController(PARAMS)
+    assert isinstance(ctrl_pt, LeadSeekingController)
+    ctrl_pt.reset(4)
+    ctrl_np.reset(4)
+    theta = rng.uniform(-np.pi, np.pi, (4, 6))
+    obs = np.r_[np.ones(5, bool), False]
+    for _ in range(500):  # several windows: the seeker runs identically on both
+        theta = wrap(theta + 0.01 * rng.uniform(3, 5, theta.shape))
+        np.testing.assert_allclose(ctrl_pt.step(theta, obs, 0.01), ctrl_np.step(theta, obs, 0.01), atol=1e-4)
+    np.testing.assert_allclose(ctrl_pt.lead, ctrl_np.lead, atol=1e-5)
+
+
+def test_module_gain_must_match_metadata(tmp_path):
+    path, _ = _save(tmp_path, module_gain=3.0)
+    with pytest.raises(PolicyError, match="gain"):
+        load_policy(path)
+
+
+def test_missing_or_bad_lead_params_are_refused(tmp_path):
+    path, mp = _save(tmp_path, drop="lead_params")
+    with pytest.raises(PolicyError, match="lead_params"):
+        load_policy(path)
+    meta = json.loads(mp.read_text())
+    meta["lead_params"] = {"gain": -1.0}
+    mp.write_text(json.dumps(meta))
+    with pytest.raises(PolicyError, match="lead_params invalid"):
+        load_policy(path)
+
+
+TINY = dict(generations=2, population=3, groups_per_generation=2, episode_seconds=3.0,
+            n_humans=[3], eval_seconds=0.0)
+
+
+def test_trainer_is_seeded_and_deterministic():
+    a = train_lead(LeadTrainConfig(**TINY), progress=False)
+    b = train_lead(LeadTrainConfig(**TINY), progress=False)
+    c = train_lead(LeadTrainConfig(**{**TINY, "seed": 12}), progress=False)
+    assert a.params == b.params
+    assert a.params != c.params
+    assert len(a.history) == 2 and all(np.isfinite(h["best_fitness"]) for h in a.history)
+
+
+def test_trainer_config_errors_name_the_field():
+    with pytest.raises(ValueError, match="unknown LeadTrainConfig field"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "generatons": 3})
+    with pytest.raises(ValueError, match="coupling"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "coupling": [2.0, 1.0]})
+
+
+@pytest.mark.slow
+def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path):
+    import yaml
+
+    cfg = tmp_path / "lead.yaml"
+    cfg.write_text(yaml.safe_dump({"algorithm": "cem_lead", **TINY}))
+    out = tmp_path / "trained.pt"
+    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg),
+                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    pol = load_policy(out)
+    assert pol.kind == KIND_LEAD
+    assert pol.metadata["training_summary"]["generations"] == 2
+    assert (tmp_path / "trained.curves.csv").read_text().count("\n") == 3
