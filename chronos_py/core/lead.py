@@ -90,6 +90,7 @@ class LeadSeekingController:
         # law: optional callable (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta] -> omega_a (B,), e.g.
         # a TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - arg q_a) here
         self.law = law
+        self._start_lead: np.ndarray | None = None  # set_lead(): where later resets start
         self.bounds = (float(bounds[0]), float(bounds[1]))
         self.initial_omega = float(initial_omega)
         self.omega_a = np.zeros(1)
@@ -109,7 +110,10 @@ class LeadSeekingController:
                                       initial_omega=self.initial_omega, bounds=self.bounds)
         self._naive.reset(B)
         self.omega_a = np.full(B, self.initial_omega)
-        self.lead = np.clip(self._lead0.copy(), self._lo, self._hi)
+        start = self._lead0.copy()
+        if self._start_lead is not None:
+            start = np.broadcast_to(self._start_lead, (B,)).copy() if self._start_lead.size in (1, B) else start
+        self.lead = np.clip(start, self._lo, self._hi)
         self.sign = np.ones(B)
         self.delta = self.lead + self._dither * self.sign
         self.r_window = np.full((B, 3), np.nan)
@@ -120,8 +124,10 @@ class LeadSeekingController:
         self.last_action = self.last_q = self.last_xi = None
 
     def set_lead(self, lead) -> None:
-        """Start from ``lead`` (rad, scalar or (B,)), e.g. the previous trial's."""
-        self.lead = np.clip(np.broadcast_to(np.asarray(lead, float), self.lead.shape).copy(), self._lo, self._hi)
+        """Continue from ``lead`` (rad, scalar or (B,)), e.g. the previous trial's; later
+        ``reset`` calls start from it too (instead of ``lead0``)."""
+        self._start_lead = np.atleast_1d(np.asarray(lead, float)).copy()
+        self.lead = np.clip(np.broadcast_to(self._start_lead, self.lead.shape).copy(), self._lo, self._hi)
         self.delta = self.lead + self._dither * self.sign
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:

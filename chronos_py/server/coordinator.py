@@ -173,6 +173,10 @@ class Coordinator:
         self.counts: Counter = Counter()
         self._last_stats_ns = 0
         self._policy_cache: dict[str, object] = {}
+        # the last controller of each delay-compensating (ca_lead_v1) policy, whose adapted lead the
+        # next trial with that policy starts from: the people's reaction delays do not change
+        # between the trials of a session
+        self._lead_memory: dict[str, object] = {}
         self._view_pubs: dict[int, object] = {}
         self._admission: dict[int, Admission] = {}
         self._subs: list = []
@@ -268,6 +272,11 @@ class Coordinator:
                     raise ValueError("a CA avatar needs a policy (path or bundled name)")
                 pol = self.preload_policy(av.policy)
                 ctrl = pol.make_controller(initial_omega=av.initial_omega)
+                if hasattr(ctrl, "set_lead"):
+                    prev = self._lead_memory.get(av.policy)
+                    if prev is not None:
+                        ctrl.set_lead(prev.lead)
+                    self._lead_memory[av.policy] = ctrl
                 policy_dt = float(pol.dt)
                 policy_name = str(getattr(pol, "path", av.policy))
             host = AvatarHost(av, self.dt, len(spec.participants), controller=ctrl,

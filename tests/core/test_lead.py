@@ -105,3 +105,11 @@ def test_invalid_params_are_rejected(bad):
         LeadParams(**bad).validate()
     with pytest.raises(ValueError, match="unknown"):
         LeadParams.from_dict({"gian": 1.0})
+
+
+def test_set_lead_survives_reset():
+    ctrl = LeadSeekingController(LeadParams(lead0=0.1))
+    ctrl.reset(2)
+    ctrl.set_lead(0.9)
+    ctrl.reset(2)
+    assert ctrl.lead.tolist() == [0.9, 0.9]

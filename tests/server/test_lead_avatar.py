@@ -1,0 +1,66 @@
+"""A ca_lead_v1 policy (real TorchScript file) hosted by the coordinator over real Zenoh: the lead
+it adapted in one trial is where the next trial with that policy starts; its input is recorded."""
+
+import math
+from collections import defaultdict
+
+import numpy as np
+import pytest
+
+from chronos_py.core.lead import LeadParams
+from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
+from chronos_py.policy.kinds import KIND_LEAD
+from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
+from chronos_py.server.avatar import AvatarHost
+from chronos_py.policy.runtime import load_policy
+
+from server_helpers import ScriptedClient, router_config, run_clients, wait_for
+
+PARAMS = LeadParams(gain=2.0, dither=0.2, window_s=0.25, step=4.0, decay=0.0, lead0=0.3)
+
+
+def _policy(tmp_path):
+    meta = build_metadata(kind=KIND_LEAD, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={"algorithm": "cem_lead"}, seed=0, name="lead",
+                          lead_params=PARAMS.to_dict())
+    path, _ = save_policy(LeadLaw(PARAMS.gain), tmp_path / "lead.pt", meta)
+    return path
+
+
+def test_avatar_host_records_the_lead_input(tmp_path):
+    pol = load_policy(_policy(tmp_path))
+    host = AvatarHost(AvatarSpec(kind="ca", policy="lead", coupling=0.5), 0.025, 3,
+                      controller=pol.make_controller(), policy_dt=pol.dt)
+    theta = np.array([0.0, 0.2, -0.1])
+    for _ in range(40):
+        theta = theta + 0.025 * 4.0
+        st = host.step(theta, np.ones(3, bool), np.ones(3), np.ones(3), np.ones(3, bool))
+    assert st.action is None and st.xi is not None and len(st.xi) == 4
+    assert st.xi[2] == pytest.approx(4.0, abs=0.2)          # omega_hat: the humans' frequency
+    assert abs(st.xi[3] - PARAMS.lead0) <= PARAMS.dither + 1.0  # delta = lead + dither
+
+
+@pytest.mark.integration
+def test_lead_carries_over_between_trials(port, tmp_path):
+    path = str(_policy(tmp_path))
+    with Coordinator(session="t", zenoh_config=router_config(port)) as coord:
+        coord.preload_policy(path)
+        clients = [ScriptedClient(port, p) for p in (1, 2, 3)]
+        try:
+            for c in clients:
+                c.join()
+            assert wait_for(lambda: coord.present() == {1, 2, 3})
+            spec = AvatarSpec(kind="ca", policy=path, coupling=0.3)
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=0, avatar=spec))
+            coord.set_state("trial", 0)
+            run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
+            first = coord._lead_memory[path]
+            assert first.windows[0] >= 2
+            lead_after_first = float(first.lead[0])
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=1, avatar=spec))
+            second = coord._lead_memory[path]
+            assert second is not first
+            assert float(second.lead[0]) == pytest.approx(lead_after_first)
+        finally:
+            for c in clients:
+                c.close()
