@@ -67,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     t = p.add_argument_group("coordinator")
     t.add_argument("--tick-hz", type=float, default=40.0)
     t.add_argument("--realtime", action="store_true",
-                   help="run the tick thread with SCHED_FIFO (Linux, root/CAP_SYS_NICE): less jitter")
+                   help="run the tick thread (and, below it, the hand-sample ingest thread) with "
+                        "SCHED_FIFO (Linux, root/CAP_SYS_NICE): less jitter")
     t.add_argument("--avatar-integration", choices=("policy", "tick"), default="policy",
                    help="policy: substeps at the policy's dt (default); tick: one step per tick")
     t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")

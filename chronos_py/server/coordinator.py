@@ -6,11 +6,24 @@
         coord.set_state("trial", trial_index=0, until_ns=coord.now_ns() + 30 * 10**9)
         ...
 
-Threads: Zenoh callbacks only validate and enqueue (never block); the tick thread (paced on the
-monotonic clock with absolute deadlines) does the maths and publishes; a sink thread hands every
-record to ``sink(topic, message, log_time_ns)`` so a slow recorder never holds the tick. The API
-methods (``apply_trial``, ``set_state``, ``ask``, ...) are called from any thread (the protocol
-runner's) and take effect at the next tick.
+Threads: hand samples arrive in a Zenoh FIFO channel drained by an ingest thread (receipt time
+stamped when it takes the sample; validated, gated and written into per-row staging arrays);
+other Zenoh callbacks only enqueue (never block); the tick thread (paced on the monotonic clock
+with absolute deadlines) does the maths and publishes; a sink thread hands every record to
+``sink(topic, message, log_time_ns)`` so a slow recorder never holds the tick. The API methods
+(``apply_trial``, ``set_state``, ``ask``, ...) are called from any thread (the protocol runner's)
+and take effect at the next tick.
+
+With ``realtime=True`` the tick thread runs SCHED_FIFO priority 10 and the ingest thread
+SCHED_FIFO 5 (so that it is never preempted by ordinary processes while it holds the GIL the
+tick is waiting for).
+
+Quiet window (``quiet_window=True``, the default): from the tick's start until its last view is
+handed to Zenoh, the ingest and sink threads hold still (each waits on the window lock before its
+next item), so the tick thread does not compete for the GIL while it computes and publishes -
+every Zenoh ``put`` releases the GIL, and a hand-sample validation grabbing it there cost the
+tick tens of microseconds per view at 200 participants. Samples arriving meanwhile are stamped on
+receipt, then validated right after the window (they are for the next tick anyway).
 
 Per tick k: take the latest accepted sample of every participant; Algorithm 1 step with each
 participant's own Δt (from its client timestamps); the avatar's substeps; one :class:`View` per
@@ -28,9 +41,11 @@ import threading
 import time
 from collections import Counter, deque
 from dataclasses import replace
+from operator import itemgetter
 from typing import Callable
 
 import numpy as np
+import pydantic_core
 
 from chronos_py.core.phase_estimation import (PhaseEstimatorParams, PhaseEstimatorState,
                                               estimator_step, init_state)
@@ -57,13 +72,47 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def _json_floats(xs: list[float]) -> list[bytes]:
+    """Each float as the JSON the wire models emit for it (pydantic's own serializer, one call)."""
+    return pydantic_core.to_json(xs)[1:-1].split(b",") if xs else []
+
+
+def _getter(idx: list[int]) -> Callable[[list], tuple]:
+    """A C-level picker: f(seq) -> tuple(seq[i] for i in idx)."""
+    if not idx:
+        return lambda seq: ()
+    if len(idx) == 1:
+        i = idx[0]
+        return lambda seq: (seq[i],)
+    return itemgetter(*idx)
+
+
+def view_templates(pid: int, n_balls: int, instruction: str = "move") -> bytes:
+    """The %-template of ``pid``'s View payload: head (``%s``) then ``n_balls`` x values (``%s``).
+
+    ``template % ((head,) + xs)`` with ``head`` from :func:`view_head` and the x values from
+    :func:`_json_floats` is byte for byte ``View(...).model_dump_json()`` (tested).
+    """
+    balls = b",".join(b'{"slot":%d,"x":%%s}' % (k + 1) for k in range(n_balls))
+    return (b'{"v":1,"participant":%d,%%s' % pid) + balls + (b'],"instruction":"%s"}' % instruction.encode())
+
+
+def view_head(tick: int, server_time_ns: int, state: str, trial_index: int | None) -> bytes:
+    ti = b"null" if trial_index is None else b"%d" % int(trial_index)
+    return b'"tick":%d,"server_time_ns":%d,"state":"%s","trial_index":%s,"balls":[' % (
+        tick, server_time_ns, state.encode(), ti)
+
+
 class _SinkPump:
     """Hands records to the sink from one thread; items may be callables building the message."""
 
-    def __init__(self, sink: Sink | None):
+    def __init__(self, sink: Sink | None, gate: threading.Lock | None = None):
         self.sink = sink
+        self.gate = gate  # held by the tick during its quiet window: wait for it before each item
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.errors = 0
+        self.defer_ident: int | None = None  # records put from this thread wait for flush()
+        self.deferred: list = []
         self._t = None
         if sink is not None:
             self._t = threading.Thread(target=self._run, name="chronos-sink", daemon=True)
@@ -71,22 +120,35 @@ class _SinkPump:
 
     def put(self, topic: str, msg, t_ns: int) -> None:
         if self.sink is not None:
-            self.q.put((topic, msg, t_ns))
+            if self.defer_ident == threading.get_ident():
+                self.deferred.append((topic, msg, t_ns))
+            else:
+                self.q.put((topic, msg, t_ns))
+
+    def flush(self) -> None:
+        """Queue the deferred records (call from the deferring thread) as one item."""
+        if self.deferred:
+            items, self.deferred = self.deferred, []
+            self.q.put(items)
 
     def _run(self) -> None:
+        gate = self.gate
         while True:
             item = self.q.get()
             if item is None:
                 return
-            topic, msg, t = item
-            try:
-                if callable(msg) and not hasattr(msg, "model_dump"):
-                    msg = msg()
-                self.sink(topic, msg, t)
-            except Exception:  # noqa: BLE001 - a recorder fault must not stop the session
-                self.errors += 1
-                if self.errors == 1:
-                    log.exception("recording sink failed on %s (further failures counted)", topic)
+            for topic, msg, t in (item if isinstance(item, list) else (item,)):
+                if gate is not None:
+                    with gate:
+                        pass
+                try:
+                    if callable(msg) and not hasattr(msg, "model_dump"):
+                        msg = msg()
+                    self.sink(topic, msg, t)
+                except Exception:  # noqa: BLE001 - a recorder fault must not stop the session
+                    self.errors += 1
+                    if self.errors == 1:
+                        log.exception("recording sink failed on %s (further failures counted)", topic)
 
     def close(self, timeout: float = 10.0) -> None:
         if self._t is not None:
@@ -102,7 +164,9 @@ class Coordinator:
     record; ``roster``: allowed participant ids (None: any); ``tick_hz``; ``avatar_integration``:
     ``policy`` (substeps at the policy's Δt) or ``tick``; ``estimator``: Algorithm 1 parameters;
     ``stale_after_s``: a participant with no sample for that long is left out of the avatar's
-    input and the order parameters until it sends again.
+    input and the order parameters until it sends again. ``quiet_window``: see the module
+    docstring. ``hand_queue``: capacity of the hand-sample FIFO channel (samples waiting for the
+    ingest thread; when full, Zenoh holds the sending link's receive task until there is room).
     """
 
     def __init__(self, session: str = keys.DEFAULT_SESSION, zenoh_config=None, *, zenoh_session=None,
@@ -111,7 +175,7 @@ class Coordinator:
                  estimator: PhaseEstimatorParams = PhaseEstimatorParams(),
                  stale_after_s: float = 0.5, ping_interval_s: float = 0.5,
                  rate_limit_hz: float | None = None, record_views: bool = True,
-                 realtime: bool = False):
+                 realtime: bool = False, quiet_window: bool = True, hand_queue: int = 65536):
         self.session_id = keys.check_session(session)
         self._zcfg = zenoh_config
         self._z = zenoh_session
@@ -127,12 +191,24 @@ class Coordinator:
         self.clock = ServerClock()
         self.gate = InputGate(roster=set(roster) if roster else None,
                               rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
-        self._sink = _SinkPump(sink)
+        self.quiet_window = bool(quiet_window)
+        self.hand_queue = int(hand_queue)
+        self._window = threading.Lock()  # held by the tick thread from its start to its last view
+        self._window_held = False
+        self._sink = _SinkPump(sink, self._window if self.quiet_window else None)
         self._lock = threading.RLock()
         self._gate_lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        # inputs from callbacks
+        self._ingest_thread: threading.Thread | None = None
+        self._hand_sub = None
+        # accepted hand samples, from the ingest thread: per-row staging arrays (under _in_lock),
+        # and pid -> (x, client_time_ns, recv_ns) for participants that have no row yet
+        self._in_lock = threading.Lock()
+        self._in_x = np.zeros(0)
+        self._in_cl = np.zeros(0, dtype=np.int64)
+        self._in_rv = np.zeros(0, dtype=np.int64)
+        self._in_fresh = np.zeros(0, dtype=bool)
         self._fresh: dict[int, tuple] = {}
         self._events: deque = deque()
         # participants
@@ -178,6 +254,8 @@ class Coordinator:
         # between the trials of a session
         self._lead_memory: dict[str, object] = {}
         self._view_pubs: dict[int, object] = {}
+        self._present_sorted: tuple[int, ...] | None = None  # cache, reset on presence changes
+        self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
         self._admission: dict[int, Admission] = {}
         self._subs: list = []
         self._token = None
@@ -202,7 +280,8 @@ class Coordinator:
             self._z = zenoh.open(self._zcfg)
         z, s = self._z, self.session_id
         try:
-            self._subs.append(z.declare_subscriber(keys.hand_all(s), self._on_hand))
+            self._hand_sub = z.declare_subscriber(keys.hand_all(s), zenoh.handlers.FifoChannel(self.hand_queue))
+            self._subs.append(self._hand_sub)
             self._subs.append(z.declare_subscriber(keys.answer_all(s), self._on_answer))
             self._subs.append(z.declare_subscriber(keys.clock_pong_all(s), self._on_pong))
             self._subs.append(z.liveliness().declare_subscriber(keys.presence_all(s), self._on_presence,
@@ -212,6 +291,8 @@ class Coordinator:
         except Exception:
             self.close()
             raise
+        self._ingest_thread = threading.Thread(target=self._ingest_loop, name="chronos-ingest", daemon=True)
+        self._ingest_thread.start()
         self._thread = threading.Thread(target=self._run, name="chronos-tick", daemon=True)
         self._thread.start()
 
@@ -226,6 +307,10 @@ class Coordinator:
             except Exception:  # noqa: BLE001
                 pass
         self._subs.clear()
+        self._hand_sub = None
+        if self._ingest_thread is not None:  # its recv() fails once the subscriber is undeclared
+            self._ingest_thread.join(5.0)
+            self._ingest_thread = None
         if self._token is not None:
             try:
                 self._token.undeclare()
@@ -431,11 +516,36 @@ class Coordinator:
             **{k: v for k, v in self.counts.items()},
         }
 
-    # ------------------------------------------------------------------ zenoh callbacks (never block)
+    # ------------------------------------------------------------------ hand samples (ingest thread)
+    def _ingest_loop(self) -> None:
+        sub, window, now_ns = self._hand_sub, self._window, self.clock.now_ns
+        quiet = self.quiet_window
+        if self.realtime:  # below the tick (10): it must not be preempted while it holds the GIL
+            try:
+                os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+            except (AttributeError, PermissionError, OSError):
+                pass  # the tick thread logs the failure
+        while not self._stop.is_set():
+            try:
+                sample = sub.recv()
+            except Exception:  # noqa: BLE001 - the subscriber was undeclared: closing
+                return
+            recv = now_ns()
+            if quiet:  # hold still while the tick computes and publishes its views
+                with window:
+                    pass
+            try:
+                self._on_hand_payload(str(sample.key_expr), sample.payload.to_bytes(), recv)
+            except Exception:  # noqa: BLE001 - one bad sample must not end the ingest
+                self.counts["ingest_errors"] += 1
+                if self.counts["ingest_errors"] == 1:
+                    log.exception("hand sample ingest failed (further failures counted)")
+
     def _on_hand(self, sample) -> None:
-        recv = self.clock.now_ns()
-        key = str(sample.key_expr)
-        payload = sample.payload.to_bytes()
+        """A Zenoh sample on ``hand/*`` (the ingest loop does this for each sample it takes)."""
+        self._on_hand_payload(str(sample.key_expr), sample.payload.to_bytes(), self.clock.now_ns())
+
+    def _on_hand_payload(self, key: str, payload: bytes, recv: int) -> None:
         err = None
         with self._gate_lock:
             try:
@@ -449,9 +559,19 @@ class Coordinator:
             if err.kind == "duplicate_participant":
                 self._events.append(("taken", key, payload, recv))
             return
-        with self._lock:
-            self._fresh[s.participant] = (s, recv)
+        pid = s.participant
+        with self._in_lock:
+            r = self._rows.get(pid)
+            if r is not None and r < self._in_fresh.shape[0]:
+                self._in_x[r] = s.x
+                self._in_cl[r] = s.client_time_ns
+                self._in_rv[r] = recv
+                self._in_fresh[r] = True
+            else:
+                self._fresh[pid] = (s.x, s.client_time_ns, recv)
         self._sink.put(keys.TOPIC_HAND, s, recv)
+
+    # ------------------------------------------------------------------ zenoh callbacks (never block)
 
     def _on_answer(self, sample) -> None:
         self._events.append(("answer", str(sample.key_expr), sample.payload.to_bytes(), self.clock.now_ns()))
@@ -467,30 +587,42 @@ class Coordinator:
 
     # ------------------------------------------------------------------ tick thread
     def _run(self) -> None:
-        if self.realtime:  # SCHED_FIFO for the tick thread only (Linux; needs CAP_SYS_NICE)
+        if self.realtime:  # SCHED_FIFO for the tick thread (Linux; needs CAP_SYS_NICE)
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
                 log.info("tick thread runs SCHED_FIFO priority 10")
             except (AttributeError, PermissionError, OSError) as e:
                 log.warning("cannot use real-time scheduling for the tick (%s); running normally", e)
         self.pacer = TickPacer(self.tick_hz)
+        self._sink.defer_ident = threading.get_ident()  # the tick's records: one sink item per tick
         try:
             while not self._stop.is_set():
                 k, deadline, late = self.pacer.wait(self._stop)
                 if self._stop.is_set():
                     break
                 t0 = time.monotonic_ns()
+                if self.quiet_window:
+                    self._window.acquire()
+                    self._window_held = True
                 try:
                     self._tick(k)
                 except Exception:  # noqa: BLE001 - one bad tick must not end the session
                     self.counts["tick_errors"] += 1
                     if self.counts["tick_errors"] == 1:
                         log.exception("tick %d failed (further failures counted)", k)
+                finally:
+                    self._end_window()
+                    self._sink.flush()
                 self.proc_ns.append(time.monotonic_ns() - t0)
                 if self.on_tick is not None:
                     self.on_tick(k)
         finally:
             pass
+
+    def _end_window(self) -> None:
+        if self._window_held:
+            self._window_held = False
+            self._window.release()
 
     def _row(self, pid: int) -> int:
         r = self._rows.get(pid)
@@ -504,6 +636,11 @@ class Coordinator:
             self._x = np.append(self._x, 0.0)
             self._last_client_ns = np.append(self._last_client_ns, 0)
             self._last_recv_ns = np.append(self._last_recv_ns, 0)
+            with self._in_lock:
+                self._in_x = np.append(self._in_x, 0.0)
+                self._in_cl = np.append(self._in_cl, np.int64(0))
+                self._in_rv = np.append(self._in_rv, np.int64(0))
+                self._in_fresh = np.append(self._in_fresh, False)
         return r
 
     def _reset_row(self, r: int) -> None:
@@ -528,11 +665,17 @@ class Coordinator:
         self._m_obs = np.array([p in obs for p in members], dtype=bool)
         self._m_amp = np.array([p in (obs or att) for p in members], dtype=bool)
         self._m_net = np.array([p != routing.replaced for p in members], dtype=bool)
-        # per viewer: identity rows in slot order (-1 = the avatar) and a %-template of the balls
-        self._v_idx, self._v_tpl = {}, {}
+        # per viewer: identity rows in slot order (-1 = the avatar), a picker of their x values and
+        # the %-template of the whole View payload (the instruction is fixed within a trial)
+        self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
+        beh = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
         for v, idents in routing.slots.items():
-            self._v_idx[v] = [-1 if i == AVATAR else self._rows[i] for i in idents]
-            self._v_tpl[v] = ",".join(f'{{{{"slot":{k + 1},"x":%s}}}}' for k in range(len(idents))).replace("{{", "{").replace("}}", "}")
+            idx = [-1 if i == AVATAR else self._rows[i] for i in idents]
+            instr = "rest" if (v == routing.replaced and beh == "rest") else "move"
+            self._v_idx[v] = np.asarray(idx, dtype=np.int64)
+            self._v_get[v] = _getter(idx)
+            self._v_tpl[v] = view_templates(v, len(idx), instr)
+            self._v_ends[v] = (b'{"v":1,"participant":%d,' % v, b'],"instruction":"%s"}' % instr.encode())
         now = self.now_ns()
         slots = {str(v): {str(i + 1): ident for i, ident in enumerate(routing.identity_strings(v))}
                  for v in routing.slots}
@@ -555,27 +698,30 @@ class Coordinator:
         while self._events:
             self._handle_event(self._events.popleft(), now)
         with self._lock:
-            fresh, self._fresh = self._fresh, {}
             state, trial_index = self._state, self._trial_index
-        # ---- Algorithm 1 on the latest sample of every participant
-        for pid in fresh:
-            self._row(pid)
+        # ---- the latest accepted sample of every participant (staged per row by the ingest thread)
+        if self._fresh:  # participants without a row yet: give them one, stage their sample
+            with self._in_lock:
+                new, self._fresh = self._fresh, {}
+            for pid in new:
+                self._row(pid)
+            with self._in_lock:
+                for pid, (x, c, r_ns) in new.items():
+                    r = self._rows[pid]
+                    if not self._in_fresh[r]:  # else the staged sample is the newer one
+                        self._in_x[r], self._in_cl[r], self._in_rv[r] = x, c, r_ns
+                        self._in_fresh[r] = True
         n = len(self._pids)
+        with self._in_lock:
+            rows = np.flatnonzero(self._in_fresh)
+            if rows.size:
+                x_in, cl, rv = self._in_x[rows], self._in_cl[rows], self._in_rv[rows]
+                self._in_fresh[rows] = False
         active = np.zeros(n, bool)
         dts = np.full(n, self.dt)
-        if fresh:
-            rows_l, x_l, c_l, r_l = [], [], [], []
-            rows_of = self._rows
-            for pid, (smp, recv) in fresh.items():
-                rows_l.append(rows_of[pid])
-                x_l.append(smp.x)
-                c_l.append(smp.client_time_ns)
-                r_l.append(recv)
-            rows = np.array(rows_l, dtype=np.int64)
-            cl = np.array(c_l, dtype=np.int64)
-            rv = np.array(r_l, dtype=np.int64)
+        if rows.size:
             active[rows] = True
-            self._x[rows] = x_l
+            self._x[rows] = x_in
             prev = self._last_client_ns[rows]
             ok = (prev > 0) & (cl > prev)
             gap = np.clip((cl - prev) * 1e-9, 0.25 * self.dt, 4 * self.dt)
@@ -652,44 +798,52 @@ class Coordinator:
             tr.append(out)
 
     def _publish_views(self, k: int, now: int, state: str, trial_index, live: np.ndarray) -> None:
+        """Build (one C-level %-format per view, floats as pydantic writes them) and put every
+        present participant's View; ends the quiet window; queues the View records after it."""
         routing = self._routing
         show = state in BALL_STATES and routing is not None
-        ti = "null" if trial_index is None else str(int(trial_index))
-        head = f'"tick":{k},"server_time_ns":{now},"state":"{state}","trial_index":{ti},"balls":['
+        head = view_head(k, now, state, trial_index)
         if show:
             xs = np.clip(self._x, -X_LIMIT, X_LIMIT).tolist()
-            xs_str = [repr(v) for v in xs]
-            xs_str.append(repr(float(self._avatar_x)))  # index -1: the avatar
+            xs.append(float(self._avatar_x))  # index -1: the avatar
+            xb = _json_floats(xs)
             live_ext = np.append(live, self._avatar is not None)
             all_live = bool(live_ext.all())
-        z = self._z
-        for pid in sorted(self._present):
-            instr = "move"
-            body = ""
-            idx = None
-            if show and pid in routing.slots:
-                if pid == routing.replaced:
-                    beh = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
-                    instr = "rest" if beh == "rest" else "move"
-                idx = self._v_idx[pid]
-                if idx:
-                    if all_live or live_ext[idx].all():  # the common case: one C-level format call
-                        body = self._v_tpl[pid] % tuple(xs_str[i] for i in idx)
-                    else:  # somebody is missing: leave their row empty
-                        body = ",".join(f'{{"slot":{s + 1},"x":{xs_str[i]}}}'
-                                        for s, i in enumerate(idx) if live_ext[i])
-            payload = (f'{{"v":1,"participant":{pid},{head}{body}],"instruction":"{instr}"}}').encode()
-            pub = self._view_pubs.get(pid)
+            tpls, gets, idxs = self._v_tpl, self._v_get, self._v_idx
+        present = self._present_sorted
+        if present is None:
+            with self._lock:
+                present = self._present_sorted = tuple(sorted(self._present))
+        pubs = self._view_pubs
+        payloads = []
+        for pid in present:
+            tpl = tpls.get(pid) if show else None
+            if tpl is None:
+                payload = b'{"v":1,"participant":%d,%s],"instruction":"move"}' % (pid, head)
+            elif all_live or live_ext[idxs[pid]].all():  # the common case
+                payload = tpl % ((head,) + gets[pid](xb))
+            else:  # somebody is missing: leave their row out (the slots keep their numbers)
+                idx = idxs[pid]
+                balls = b",".join(b'{"slot":%d,"x":%s}' % (s_ + 1, xb[i]) for s_, i in enumerate(idx)
+                                  if live_ext[i])
+                pre, post = self._v_ends[pid]
+                payload = pre + head + balls + post
+            pub = pubs.get(pid)
             if pub is None:
-                import zenoh
-                pub = self._view_pubs[pid] = z.declare_publisher(
-                    keys.view(self.session_id, pid), express=False,
-                    congestion_control=zenoh.CongestionControl.DROP)
+                pub = pubs[pid] = self._declare_view_pub(pid)
             pub.put(payload)
-            if self.record_views and self._sink.sink is not None:
-                self._sink.put(keys.TOPIC_VIEW, _lazy_view_bytes(payload), now)
+            payloads.append(payload)
         self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
-        self.counts["views_sent"] += len(self._present)
+        self._end_window()
+        self.counts["views_sent"] += len(present)
+        if self.record_views and self._sink.sink is not None:
+            for payload in payloads:
+                self._sink.put(keys.TOPIC_VIEW, _lazy_view_bytes(payload), now)
+
+    def _declare_view_pub(self, pid: int):
+        import zenoh
+        return self._z.declare_publisher(keys.view(self.session_id, pid), express=False,
+                                         congestion_control=zenoh.CongestionControl.DROP)
 
     def _periodic(self, now: int) -> None:
         # Per-participant traffic (clock pings every ping interval, admission re-sends every
@@ -757,6 +911,7 @@ class Coordinator:
                     self._present.add(pid)
                 else:
                     self._present.discard(pid)
+                self._present_sorted = None
                 self._control_dirty = True
             if payload == was:
                 return
