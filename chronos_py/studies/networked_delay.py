@@ -62,28 +62,30 @@ class SessionFailed(RuntimeError):
 
 # ---- inputs ----------------------------------------------------------------------------------
 def pick_policy(choice: str = "auto") -> tuple[Path, str]:
-    """The policy file to test and why. ``auto``: the first bundled policy of kind
-    ``ca_dqn_hist_v1`` (by name), else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
-    from chronos_py.policy.kinds import KIND_HISTORY
+    """The policy file to test and why. ``auto``: the first bundled policy (by name) of a
+    delay-robust kind, ``ca_lead_v1`` before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else
+    ``ca_dqn_paper.pt``."""
+    from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD
     from chronos_py.policy.runtime import load_policy
 
     if choice != "auto":
         return resources.find("policies", choice), "given"
     folder = resources.data_dir("policies")
+    kinds = {}
     for pt in sorted(folder.glob("*.pt")):
-        meta = pt.with_suffix(".json")
         try:
-            kind = json.loads(meta.read_text()).get("kind")
+            kinds.setdefault(json.loads(pt.with_suffix(".json").read_text()).get("kind"), pt)
         except (OSError, ValueError):
             continue
-        if kind == KIND_HISTORY:
-            load_policy(pt)  # must load (metadata checked against the module)
-            return pt, f"auto: bundled policy of the delay-robust kind {KIND_HISTORY}"
+    for kind in (KIND_LEAD, KIND_HISTORY):
+        if kind in kinds:
+            load_policy(kinds[kind])  # must load (metadata checked against the module)
+            return kinds[kind], f"auto: bundled policy of the delay-robust kind {kind}"
     for name in AUTO_FALLBACK:
         if (folder / name).exists():
-            return folder / name, f"auto: no bundled {KIND_HISTORY} policy, fell back to {name}"
-    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kind {KIND_HISTORY}, "
-                            f"{', '.join(AUTO_FALLBACK)})")
+            return folder / name, f"auto: no bundled delay-robust policy, fell back to {name}"
+    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kinds {KIND_LEAD}, "
+                            f"{KIND_HISTORY}, {', '.join(AUTO_FALLBACK)})")
 
 
 def policy_info(path: Path) -> dict:
