@@ -34,20 +34,95 @@ import threading
 import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
+import pydantic_core
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
 from chronos_py.wire import keys
-from chronos_py.wire.codec import WireError, decode, encode
-from chronos_py.wire.messages import (X_LIMIT, AnswerAck, ClockPing, ClockPong, ControlEvent,
-                                      HandSample, QuestionnaireAnswer, QuestionnairePrompt, View)
+from chronos_py.wire.codec import MAX_PAYLOAD_BYTES, WireError, decode, encode, hand_payload, json_floats
+from chronos_py.wire.messages import (MAX_PARTICIPANT_ID, TRIAL_STATES, X_LIMIT, AnswerAck, ClockPing,
+                                      ClockPong, ControlEvent, QuestionnaireAnswer,
+                                      QuestionnairePrompt, View)
 
 log = logging.getLogger("chronos.synth")
 
 MOVING_STATES = ("countdown", "trial")
+
+
+class ViewArrays(NamedTuple):
+    """A :class:`View` with its balls as arrays (what the synthetic humans work on)."""
+
+    participant: int
+    tick: int
+    state: str
+    trial_index: int | None
+    instruction: str
+    slots: np.ndarray  # (m,) int64
+    x: np.ndarray  # (m,) float
+
+    @classmethod
+    def from_view(cls, v: View) -> "ViewArrays":
+        n = len(v.balls)
+        return cls(v.participant, v.tick, v.state, v.trial_index, v.instruction,
+                   np.fromiter((b.slot for b in v.balls), np.int64, n),
+                   np.fromiter((b.x for b in v.balls), float, n))
+
+
+_VIEW_KEYS = frozenset(View.model_fields)
+_VIEW_REQUIRED = frozenset(k for k, f in View.model_fields.items() if f.is_required())
+_STATES = frozenset(TRIAL_STATES)
+_NO_SLOTS, _NO_X = np.zeros(0, np.int64), np.zeros(0)
+_NO_SLOTS.flags.writeable = _NO_X.flags.writeable = False
+
+
+def _fast_view(d) -> ViewArrays | None:
+    """The arrays of a parsed View JSON object when it plainly satisfies the model, else None."""
+    if type(d) is not dict or not (_VIEW_REQUIRED <= d.keys() <= _VIEW_KEYS):
+        return None
+    v, pid, tick, t_ns = d.get("v", 1), d["participant"], d["tick"], d["server_time_ns"]
+    state, ti, instr = d["state"], d.get("trial_index"), d.get("instruction", "move")
+    if not (type(v) is int and v == 1 and type(pid) is int and 1 <= pid <= MAX_PARTICIPANT_ID
+            and type(tick) is int and tick >= 0 and type(t_ns) is int and type(state) is str
+            and state in _STATES and (ti is None or (type(ti) is int and ti >= 0))
+            and type(instr) is str and instr in ("move", "rest")):
+        return None
+    balls = d.get("balls", [])
+    if type(balls) is not list:
+        return None
+    if balls:
+        try:
+            if max(map(len, balls)) != 2:
+                return None
+            sl = [b["slot"] for b in balls]
+            xl = [b["x"] for b in balls]
+        except (TypeError, KeyError):
+            return None
+        # the parser refused NaN / inf; bools are not ints here (type(True) is bool)
+        if (set(map(type, sl)) != {int} or set(map(type, xl)) != {float} or min(sl) < 1
+                or max(sl) > 1000 or min(xl) < -X_LIMIT or max(xl) > X_LIMIT):
+            return None
+        n = len(sl)
+        slots, x = np.fromiter(sl, np.int64, n), np.fromiter(xl, float, n)
+    else:
+        slots, x = _NO_SLOTS, _NO_X
+    return ViewArrays(pid, tick, state, ti, instr, slots, x)
+
+
+def view_arrays(payload: bytes, where: str = "?") -> ViewArrays:
+    """Decode a View payload straight to arrays: a fast path (one JSON parse, checks done on whole
+    lists) for payloads that plainly satisfy the model; anything else goes through the model,
+    so the same payloads are refused with the same :class:`WireError` as ``decode(payload, View)``."""
+    if len(payload) <= MAX_PAYLOAD_BYTES:
+        try:
+            fast = _fast_view(pydantic_core.from_json(payload, allow_inf_nan=False))
+        except ValueError:
+            fast = None
+        if fast is not None:
+            return fast
+    return ViewArrays.from_view(decode(payload, View, where=where))
 
 
 @dataclass(frozen=True)
@@ -121,7 +196,7 @@ class SynthGroup:
         self.state = {pid: "waiting" for pid in humans}
         self.instruction = {pid: "move" for pid in humans}
         self._views = {pid: deque(maxlen=400) for pid in humans}  # (perceive_at_ns, View)
-        self.last_view: dict[int, View | None] = {pid: None for pid in humans}
+        self.last_view: dict[int, ViewArrays | None] = {pid: None for pid in humans}
         self._last_tick: dict[int, int | None] = {pid: None for pid in humans}
         self._trial_key: dict[int, object] = {pid: None for pid in humans}
         self._slot_rows: dict[int, np.ndarray] = {}  # pid -> row of each slot number (-1: none)
@@ -129,8 +204,10 @@ class SynthGroup:
         self._n_rows = 0
         self._est = init_state(0, estimator)
 
-    def observe(self, pid: int, view: View, t_ns: int) -> None:
+    def observe(self, pid: int, view: View | ViewArrays, t_ns: int) -> None:
         """``pid``'s view arrived at ``t_ns``; it will be perceived after the reaction delay."""
+        if not isinstance(view, ViewArrays):
+            view = ViewArrays.from_view(view)
         p = self.p[pid]
         d = p.reaction_delay_s
         if p.reaction_delay_jitter_s:
@@ -172,12 +249,10 @@ class SynthGroup:
             if v is not None:
                 self.last_view[pid] = v
                 self.state[pid], self.instruction[pid] = v.state, v.instruction
-                if v.balls:
-                    nb = len(v.balls)
-                    self._arrays[pid] = (np.fromiter((b.slot for b in v.balls), np.int64, nb),
-                                         np.fromiter((b.x for b in v.balls), float, nb))
+                if v.x.size:
+                    self._arrays[pid] = (v.slots, v.x)
             v = self.last_view[pid]
-            if v is None or v.state not in MOVING_STATES or not v.balls or self.instruction[pid] == "rest":
+            if v is None or v.state not in MOVING_STATES or not v.x.size or self.instruction[pid] == "rest":
                 continue
             key = v.trial_index
             if key != self._trial_key[pid]:  # a new trial: new slots, restart their estimators
@@ -376,7 +451,7 @@ class SynthRunner:
     def _on_view(self, sample, t: int | None = None) -> None:
         t = time.monotonic_ns() if t is None else t
         try:
-            v = decode(sample.payload.to_bytes(), View, where=str(sample.key_expr))
+            v = view_arrays(sample.payload.to_bytes(), where=str(sample.key_expr))
         except WireError as e:
             log.warning("%s", e)
             return
@@ -459,10 +534,9 @@ class SynthRunner:
                 due = [(q, d) for q, d in self._prompts.items() if not d["acked"] and d["next_ns"] <= now]
                 for _, d in due:
                     d["next_ns"] = now + 1_000_000_000
-            for pid, x in xs.items():
-                msg = HandSample(participant=pid, seq=seq[pid], client_time_ns=now, x=x, device="synthetic",
-                                 instance=self.instance[pid])
-                self._pubs[pid].put(encode(msg))
+            # encode(HandSample(...)) without a model per sample (byte-identical, tested)
+            for (pid, x), xj in zip(xs.items(), json_floats(list(xs.values()))):
+                self._pubs[pid].put(hand_payload(pid, seq[pid], now, xj, "synthetic", self.instance[pid]))
                 seq[pid] += 1
                 self.sent += 1
             for qid, d in due:

@@ -45,12 +45,11 @@ from operator import itemgetter
 from typing import Callable
 
 import numpy as np
-import pydantic_core
 
 from chronos_py.core.phase_estimation import (PhaseEstimatorParams, PhaseEstimatorState,
                                               estimator_step, init_state)
 from chronos_py.wire import keys
-from chronos_py.wire.codec import WireError, decode, encode
+from chronos_py.wire.codec import WireError, decode, encode, json_floats
 from chronos_py.wire.messages import (TRIAL_STATES, X_LIMIT, Admission, AnswerAck,
                                       ClockPing, ClockPong, ControlEvent, Presence, QuestionnaireAnswer,
                                       QuestionnairePrompt, QuestionOption, View)
@@ -72,9 +71,7 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def _json_floats(xs: list[float]) -> list[bytes]:
-    """Each float as the JSON the wire models emit for it (pydantic's own serializer, one call)."""
-    return pydantic_core.to_json(xs)[1:-1].split(b",") if xs else []
+_json_floats = json_floats
 
 
 def _getter(idx: list[int]) -> Callable[[list], tuple]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from typing import TypeVar
 
+import pydantic_core
 from pydantic import BaseModel, ValidationError
 
 from .messages import PROTOCOL_VERSION
@@ -70,3 +71,21 @@ def decode(payload: bytes | bytearray | memoryview | str, model: type[M], where:
         if kind == "wrong_version":
             detail += f" (this server speaks v={PROTOCOL_VERSION})"
         raise WireError(kind, where, f"{model.__name__}: {detail}") from None
+
+
+def json_floats(xs: list[float]) -> list[bytes]:
+    """Each float as the bytes the wire models write for it (pydantic's own serializer, one call).
+
+    Python's ``repr`` differs for small magnitudes (``1e-05`` where the models write ``0.00001``),
+    so fast hand-built payloads take their numbers from here.
+    """
+    return pydantic_core.to_json(xs)[1:-1].split(b",") if xs else []
+
+
+def hand_payload(participant: int, seq: int, client_time_ns: int, x_json: bytes, device: str = "other",
+                 instance: int | None = None) -> bytes:
+    """``encode(HandSample(...))`` without the model (``x_json`` from :func:`json_floats`); the
+    caller guarantees valid fields (tested byte-identical against the model)."""
+    inst = b"null" if instance is None else b"%d" % instance
+    return (b'{"v":1,"participant":%d,"seq":%d,"client_time_ns":%d,"x":%s,"device":"%s","instance":%s}'
+            % (participant, seq, client_time_ns, x_json, device.encode(), inst))
