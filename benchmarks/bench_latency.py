@@ -125,7 +125,9 @@ def main(argv=None) -> int:
 
     with Coordinator(session=session, zenoh_config=cfg, sink=sink, record_views=False,
                      realtime=args.realtime) as coord:
-        coord.on_tick = lambda k: ticks.__setitem__(k, (coord.tick_wake_mono_ns, time.monotonic_ns()))
+        # processing = tick start -> the last view handed to Zenoh (records and periodic traffic follow)
+        coord.on_tick = lambda k: ticks.__setitem__(k, (coord.tick_wake_mono_ns,
+                                                        coord.tick_wake_mono_ns + coord.views_ns[-1]))
         synth = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.synth", "--participants", "3-5",
                                   "--connect", f"tcp/127.0.0.1:{port}", "--session", session,
                                   "--no-multicast-scouting", "--no-exit-on-end",

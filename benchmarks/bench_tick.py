@@ -1,7 +1,8 @@
 """python benchmarks/bench_tick.py --participants 5 --seconds 20
 
 Tick pacing of the coordinator at 40 Hz: lateness of each tick's wake-up against its absolute
-deadline (p50 / p99 / max), missed deadlines, and the tick's processing time, with N synthetic
+deadline (p50 / p99 / max), missed deadlines, the server processing time (tick start -> the
+last view handed to Zenoh) and the whole tick's work (also records and periodic traffic), with N synthetic
 humans (chronos-synth, another process) connected over Zenoh on loopback and a naive avatar.
 Baseline in the same run: a bare pacer loop (same TickPacer, no work, no network) for the same
 time, immediately before. Prints the ratio of the p99 lateness (coordinator / bare) and the
@@ -83,9 +84,11 @@ def main(argv=None) -> int:
             missed0 = coord.pacer.missed
             coord.pacer.lateness = type(coord.pacer.lateness)(maxlen=int(args.seconds * args.hz) + 100)
             coord.proc_ns = type(coord.proc_ns)(maxlen=int(args.seconds * args.hz) + 100)
+            coord.views_ns = type(coord.views_ns)(maxlen=int(args.seconds * args.hz) + 100)
             time.sleep(args.seconds)
             late = np.asarray(coord.pacer.lateness, float)
             proc = np.asarray(coord.proc_ns, float)
+            views = np.asarray(coord.views_ns, float)
             missed = coord.pacer.missed - missed0
             accepted = coord.gate.accepted
         finally:
@@ -99,6 +102,8 @@ def main(argv=None) -> int:
         "late_p50_ms": pct(late, 50) / 1e6, "late_p99_ms": pct(late, 99) / 1e6,
         "late_max_ms": pct(late, 100) / 1e6, "missed_deadlines": int(missed),
         "proc_p50_ms": pct(proc, 50) / 1e6, "proc_p99_ms": pct(proc, 99) / 1e6,
+        "views_p50_ms": pct(views, 50) / 1e6, "views_p99_ms": pct(views, 99) / 1e6,
+        "load_avg_1min": os.getloadavg()[0],
         "samples_accepted": int(accepted),
     }
     res["ratio_p99_vs_bare"] = res["late_p99_ms"] / max(res["bare_late_p99_ms"], 1e-6)
@@ -111,7 +116,9 @@ def main(argv=None) -> int:
               f"  max {res['bare_late_max_ms']:.3f} ms  missed {res['bare_missed']}")
         print(f"  coordinator:  lateness p50 {res['late_p50_ms']:.3f} ms  p99 {res['late_p99_ms']:.3f} ms"
               f"  max {res['late_max_ms']:.3f} ms  missed {res['missed_deadlines']}  "
-              f"processing p50 {res['proc_p50_ms']:.3f} ms p99 {res['proc_p99_ms']:.3f} ms")
+              f"processing p50 {res['views_p50_ms']:.3f} ms p99 {res['views_p99_ms']:.3f} ms  "
+              f"whole tick p50 {res['proc_p50_ms']:.3f} ms p99 {res['proc_p99_ms']:.3f} ms  "
+              f"(load average {res['load_avg_1min']:.1f})")
         print(f"  ratio (p99 lateness, coordinator / bare): {res['ratio_p99_vs_bare']:.2f}")
     return 0
 

@@ -19,8 +19,9 @@ SCHED_FIFO 5 (so that it is never preempted by ordinary processes while it holds
 tick is waiting for).
 
 Quiet window (``quiet_window=True``, the default): from the tick's start until its last view is
-handed to Zenoh, the ingest and sink threads hold still (each waits on the window lock before its
-next item), so the tick thread does not compete for the GIL while it computes and publishes -
+handed to Zenoh, the ingest and sink threads hold still (a real-time ingest thread waits on the
+window lock before its next sample; ordinary-priority threads, which must never hold a lock the
+tick needs, poll a flag instead: ingest every 0.2 ms, sink every 0.5 ms), so the tick thread does not compete for the GIL while it computes and publishes -
 every Zenoh ``put`` releases the GIL, and a hand-sample validation grabbing it there cost the
 tick tens of microseconds per view at 200 participants. Samples arriving meanwhile are stamped on
 receipt, then validated right after the window (they are for the next tick anyway).
@@ -103,9 +104,12 @@ def view_head(tick: int, server_time_ns: int, state: str, trial_index: int | Non
 class _SinkPump:
     """Hands records to the sink from one thread; items may be callables building the message."""
 
-    def __init__(self, sink: Sink | None, gate: threading.Lock | None = None):
+    def __init__(self, sink: Sink | None, quiet: Callable[[], bool] | None = None):
         self.sink = sink
-        self.gate = gate  # held by the tick during its quiet window: wait for it before each item
+        # quiet(): True while the tick is in its quiet window; the pump then polls (it never
+        # takes a lock the tick needs: an ordinary thread preempted while holding it would stall
+        # the real-time tick)
+        self.quiet = quiet
         self.q: queue.SimpleQueue = queue.SimpleQueue()
         self.errors = 0
         self.defer_ident: int | None = None  # records put from this thread wait for flush()
@@ -129,15 +133,15 @@ class _SinkPump:
             self.q.put(items)
 
     def _run(self) -> None:
-        gate = self.gate
+        quiet = self.quiet
         while True:
             item = self.q.get()
             if item is None:
                 return
             for topic, msg, t in (item if isinstance(item, list) else (item,)):
-                if gate is not None:
-                    with gate:
-                        pass
+                if quiet is not None:
+                    while quiet():
+                        time.sleep(0.0005)
                 try:
                     if callable(msg) and not hasattr(msg, "model_dump"):
                         msg = msg()
@@ -192,7 +196,7 @@ class Coordinator:
         self.hand_queue = int(hand_queue)
         self._window = threading.Lock()  # held by the tick thread from its start to its last view
         self._window_held = False
-        self._sink = _SinkPump(sink, self._window if self.quiet_window else None)
+        self._sink = _SinkPump(sink, (lambda: self._window_held) if self.quiet_window else None)
         self._lock = threading.RLock()
         self._gate_lock = threading.Lock()
         self._stop = threading.Event()
@@ -517,9 +521,11 @@ class Coordinator:
     def _ingest_loop(self) -> None:
         sub, window, now_ns = self._hand_sub, self._window, self.clock.now_ns
         quiet = self.quiet_window
+        rt = False
         if self.realtime:  # below the tick (10): it must not be preempted while it holds the GIL
             try:
                 os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(5))
+                rt = True
             except (AttributeError, PermissionError, OSError):
                 pass  # the tick thread logs the failure
         while not self._stop.is_set():
@@ -529,8 +535,12 @@ class Coordinator:
                 return
             recv = now_ns()
             if quiet:  # hold still while the tick computes and publishes its views
-                with window:
-                    pass
+                if rt:  # real-time: nothing ordinary preempts us while we hold the lock an instant
+                    with window:
+                        pass
+                else:  # an ordinary thread must not hold a lock the tick needs: poll instead
+                    while self._window_held:
+                        time.sleep(0.0002)
             try:
                 self._on_hand_payload(str(sample.key_expr), sample.payload.to_bytes(), recv)
             except Exception:  # noqa: BLE001 - one bad sample must not end the ingest
