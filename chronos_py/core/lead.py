@@ -1,28 +1,31 @@
-"""A delay-compensating avatar: it leads the group by a phase it finds by extremum seeking.
+"""A delay-compensating avatar: it measures how late the humans react to it and leads them by that.
 
 Why (issue 10): humans see the avatar (and each other) tau seconds late, so an avatar exactly in
 phase with the group is perceived about Omega * tau behind it and drags the group instead of
 pulling it together. An avatar that *leads* the group by delta ~ Omega * tau is perceived in phase.
-The avatar is not told tau, and the best lead also depends on the coupling (strongly coupled
-groups want less), so the lead is adapted online on the one thing the avatar can see and wants
-high: the coherence r of the humans it observes.
+The avatar is not told tau: it measures the loop lag L (perception + reaction + whatever lag its
+own view of the humans has) from the humans' response to a small phase dither it applies to itself.
 
 Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``):
 
-* naive frequency estimate omega_hat (the naive avatar, DESIGN §1.5: a first-order filter of the
+* ``omega_hat``: the naive avatar's frequency estimate (DESIGN §1.5: a first-order filter of the
   observed humans' mean phase velocity);
-* phase tracking with a lead: ``omega_a = omega_hat + gain * wrap(delta - arg q_a)``, where
-  ``arg q_a = arg mean_j e^{i(theta_a - theta_j)}`` is the avatar's phase relative to the observed
-  humans (rad) and ``delta = lead + dither * s`` with a square-wave dither ``s = +-1`` that flips
-  every ``window_s`` seconds;
-* extremum seeking: at the end of each window the mean r of the window is stored; with the last
-  three windows (r0 newest, signs s0, -s0, s0) the slope ``G = s0 (r0 - 2 r1 + r2) / (4 dither)``
-  is free of a linear drift of r; ``lead <- clip(lead + step * G - decay * window_s * (lead -
-  lead0), *lead_bounds)``.
+* ``x = arg q_a``, ``q_a = mean_j e^{i(theta_a - theta_j)}``: the avatar's phase relative to the
+  observed humans (rad); ``omega_a = omega_hat + gain * wrap(delta - x)``, with
+  ``delta = lead + dither * sin(2 pi t / dither_period_s)``;
+* lag estimate: the humans' mean phase velocity v responds to x after the loop lag L, with a gain
+  G (the avatar's effective coupling): at the dither frequency w_d, V = G e^{-i w_d L} X, where X
+  and V are the complex demodulates of x and v (exponential averages over ``response_time_s``
+  of (x - mean) e^{-i w_d t} and (v - mean) e^{-i w_d t}). So ``L = -arg(V / X) / w_d`` and
+  ``G = |V / X|`` (rad/s per rad);
+* lead target ``kappa * max(omega_hat, 0) * L / (1 + (G / coupling_scale)^2)`` (rad), clipped
+  to [lead_min, lead_max]; ``lead`` follows it with time constant ``lead_time_s`` after
+  ``warmup_s``. The 1 / (1 + (G / coupling_scale)^2) factor gives strongly coupled groups (large G),
+  whose own coupling holds them together, less lead; a huge ``coupling_scale`` disables it.
 
-With dither = 0 and step = 0 the law is a naive avatar plus phase locking at a fixed lead.
-Pure numpy; every parameter may be a scalar or an array (B,) (one value per group, as the
-trainer's batched search uses). Units: rad, s, rad/s.
+With dither = 0 the lead stays at ``lead0`` (no estimate); with gain = 0 as well the law is the
+naive avatar. Pure numpy; every parameter may be a scalar or an array (B,) (one value per group,
+as the trainer's batched search uses). Units: rad, s, rad/s.
 """
 
 from __future__ import annotations
@@ -39,14 +42,18 @@ from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
 class LeadParams:
     """Parameters of :class:`LeadSeekingController` (scalars, or arrays (B,) for a batch)."""
 
-    gain: float = 2.0            # 1/s: phase-tracking gain on wrap(delta - arg q_a)
-    dither: float = 0.25         # rad: square-wave amplitude on the lead
-    window_s: float = 4.0        # s: dither half-period = one measurement window of r
-    step: float = 2.0            # rad per unit slope dr/d(delta): extremum-seeking step
-    decay: float = 0.003         # 1/s: pull of the lead back towards lead0
-    lead0: float = 0.0           # rad: initial lead (and where decay pulls it)
-    lead_min: float = -0.2       # rad
-    lead_max: float = 1.6        # rad
+    gain: float = 4.0              # 1/s: phase-tracking gain on wrap(delta - x)
+    dither: float = 0.1            # rad: sinusoidal dither amplitude on the lead
+    dither_period_s: float = 2.0   # s
+    response_time_s: float = 20.0  # s: averaging time of the lag estimate
+    kappa: float = 1.0             # lead per unit omega_hat * L
+    coupling_scale: float = 1e9    # rad/s: lead shrinks as 1 / (1 + (G / coupling_scale)^2)
+    lead_time_s: float = 5.0       # s: the lead follows its target with this time constant
+    warmup_s: float = 5.0          # s: no target before this much time
+    max_lag_s: float = 0.6         # s: longer estimated lags are clipped
+    lead0: float = 0.0             # rad: the lead before the first estimate
+    lead_min: float = 0.0          # rad
+    lead_max: float = 1.6          # rad
     naive_pole_rate: float = 30.0  # 1/s: the naive frequency filter (DESIGN §1.5)
 
     def to_dict(self) -> dict:
@@ -65,11 +72,12 @@ class LeadParams:
             v = np.asarray(getattr(self, f.name), float)
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"LeadParams.{f.name} must be finite, got {v}")
-        for name in ("gain", "dither", "step", "decay", "naive_pole_rate"):
+        for name in ("gain", "dither", "kappa", "warmup_s", "max_lag_s", "naive_pole_rate"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(f"LeadParams.{name} must be >= 0")
-        if np.any(np.asarray(self.window_s) <= 0):
-            raise ValueError("LeadParams.window_s must be > 0 (s)")
+        for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale"):
+            if np.any(np.asarray(getattr(self, name)) <= 0):
+                raise ValueError(f"LeadParams.{name} must be > 0")
         if np.any(np.asarray(self.lead_min) > np.asarray(self.lead_max)):
             raise ValueError("LeadParams.lead_min must be <= lead_max (rad)")
         return self
@@ -78,98 +86,101 @@ class LeadParams:
 class LeadSeekingController:
     """Core controller protocol: ``reset(B)``, ``step(theta (B, n), observed, dt) -> omega_a (B,)``.
 
-    State after each step: ``omega_a`` (B,), ``lead`` (B,) the adapted lead (rad), ``delta``
-    (B,) the lead plus dither used this step, ``r_window`` (B, 3) the last three windows' mean r
-    (newest first, NaN until measured). ``lead`` may be set between episodes (e.g. carried over
-    from the previous trial of the same people) with :meth:`set_lead`.
+    State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` the current lead (rad),
+    ``delta`` lead plus dither (rad), ``lag_s`` the estimated loop lag L (s), ``response_gain``
+    G (rad/s per rad), ``target`` the lead target (rad). ``lead`` may be carried into the next
+    trial of the same people with :meth:`set_lead`.
     """
 
     def __init__(self, params: LeadParams = LeadParams(), bounds: tuple[float, float] = OMEGA_BOUNDS,
                  initial_omega: float = 0.0, law=None):
         self.params = params.validate()
-        # law: optional callable (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta] -> omega_a (B,), e.g.
-        # a TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - arg q_a) here
-        self.law = law
-        self._start_lead: np.ndarray | None = None  # set_lead(): where later resets start
         self.bounds = (float(bounds[0]), float(bounds[1]))
         self.initial_omega = float(initial_omega)
+        # law: optional callable (B, 4) [x, 1 - |q_a|, omega_hat, delta] -> omega_a (B,), e.g. a
+        # TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - x) here
+        self.law = law
+        self._start_lead: np.ndarray | None = None  # set_lead(): where later resets start
         self.omega_a = np.zeros(1)
         self.reset(max(int(np.size(getattr(params, f.name))) for f in fields(params)))
 
-    def _p(self, name: str, B: int) -> np.ndarray:
-        return np.broadcast_to(np.asarray(getattr(self.params, name), float), (B,)).copy()
-
     def reset(self, batch: int) -> None:
         B = int(batch)
-        p = {f.name: self._p(f.name, B) for f in fields(self.params)}
-        self._gain, self._dither, self._step = p["gain"], p["dither"], p["step"]
-        self._decay, self._lead0 = p["decay"], p["lead0"]
-        self._lo, self._hi = p["lead_min"], p["lead_max"]
-        self._window_s = p["window_s"]
+        self._p = {f.name: np.broadcast_to(np.asarray(getattr(self.params, f.name), float), (B,)).copy()
+                   for f in fields(self.params)}
+        p = self._p
         self._naive = NaiveController(memory=None, pole_rate=float(np.mean(p["naive_pole_rate"])),
                                       initial_omega=self.initial_omega, bounds=self.bounds)
         self._naive.reset(B)
+        self._wd = 2.0 * np.pi / p["dither_period_s"]
         self.omega_a = np.full(B, self.initial_omega)
-        start = self._lead0.copy()
-        if self._start_lead is not None:
-            start = np.broadcast_to(self._start_lead, (B,)).copy() if self._start_lead.size in (1, B) else start
-        self.lead = np.clip(start, self._lo, self._hi)
-        self.sign = np.ones(B)
-        self.delta = self.lead + self._dither * self.sign
-        self.r_window = np.full((B, 3), np.nan)
-        self.sign_window = np.zeros((B, 3))
-        self._acc = np.zeros(B)
-        self._count = np.zeros(B, dtype=np.int64)
-        self.windows = np.zeros(B, dtype=np.int64)
+        start = p["lead0"].copy()
+        if self._start_lead is not None and self._start_lead.size in (1, B):
+            start = np.broadcast_to(self._start_lead, (B,)).copy()
+        self.lead = np.clip(start, p["lead_min"], p["lead_max"])
+        self.delta = self.lead.copy()
+        self.target = self.lead.copy()
+        self.lag_s = np.zeros(B)
+        self.response_gain = np.zeros(B)
+        self.t = 0.0
+        self._x_mean = np.zeros(B)
+        self._v_mean = np.zeros(B)
+        self._X = np.zeros(B, complex)
+        self._V = np.zeros(B, complex)
+        self._prev: np.ndarray | None = None
         self.last_action = self.last_q = self.last_xi = None
 
     def set_lead(self, lead) -> None:
         """Continue from ``lead`` (rad, scalar or (B,)), e.g. the previous trial's; later
         ``reset`` calls start from it too (instead of ``lead0``)."""
         self._start_lead = np.atleast_1d(np.asarray(lead, float)).copy()
-        self.lead = np.clip(np.broadcast_to(self._start_lead, self.lead.shape).copy(), self._lo, self._hi)
-        self.delta = self.lead + self._dither * self.sign
+        self.lead = np.clip(np.broadcast_to(self._start_lead, self.lead.shape).copy(),
+                            self._p["lead_min"], self._p["lead_max"])
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
+        p = self._p
         theta = np.asarray(theta, float)
         others = theta[:, :-1]
         obs = np.broadcast_to(np.asarray(observed, dtype=bool)[..., : others.shape[1]], others.shape)
-        any_obs = obs.any(axis=1)
+        n_obs = obs.sum(axis=1)
+        any_obs = n_obs > 0
         omega_hat = self._naive.step(theta, obs, dt)
-        # coherence of the observed humans this step
-        z = (np.exp(1j * others) * obs).sum(axis=1) / np.maximum(obs.sum(axis=1), 1)
-        self._acc += np.where(any_obs, np.abs(z), 0.0)
-        self._count += any_obs
-        done = self._count * dt >= self._window_s - 1e-9
-        if done.any():
-            self._end_window(done)
         xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
-        self.delta = self.lead + self._dither * self.sign
+        x = xi[:, 0].astype(float)
+        if self._prev is not None and self._prev.shape == others.shape:
+            v = (wrap(others - self._prev) * obs).sum(axis=1) / np.maximum(n_obs, 1) / dt
+            self._estimate(x, v, omega_hat, any_obs, dt)
+        self._prev = others.copy()
+        self.t += dt
+        self.delta = self.lead + p["dither"] * np.sin(self._wd * self.t)
         if self.law is None:
-            new = omega_hat + self._gain * wrap(self.delta - xi[:, 0].astype(float))
+            new = omega_hat + p["gain"] * wrap(self.delta - x)
+            self.last_xi = xi
         else:
-            feats = np.column_stack([xi[:, 0], xi[:, 1], omega_hat, self.delta]).astype(np.float32)
+            feats = np.column_stack([x, xi[:, 1], omega_hat, self.delta]).astype(np.float32)
             new = np.asarray(self.law(feats), float).reshape(-1)
             self.last_xi = feats
-        new = np.clip(new, *self.bounds)
-        self.omega_a = np.where(any_obs, new, self.omega_a)
-        if self.law is None:
-            self.last_xi = xi
+        self.omega_a = np.where(any_obs, np.clip(new, *self.bounds), self.omega_a)
         return self.omega_a
 
-    def _end_window(self, done: np.ndarray) -> None:
-        r = self._acc[done] / np.maximum(self._count[done], 1)
-        self.r_window[done] = np.column_stack([r, self.r_window[done, 0], self.r_window[done, 1]])
-        self.sign_window[done] = np.column_stack([self.sign[done], self.sign_window[done, 0],
-                                                  self.sign_window[done, 1]])
-        self.windows[done] += 1
-        r0, r1, r2 = self.r_window[done].T
-        s0 = self.sign_window[done, 0]
-        ok = np.isfinite(r2)
-        slope = np.where(ok, s0 * (r0 - 2.0 * r1 + r2) / np.maximum(4.0 * self._dither[done], 1e-12), 0.0)
-        lead = self.lead[done]
-        lead = lead + self._step[done] * slope - self._decay[done] * self._window_s[done] * (lead - self._lead0[done])
-        self.lead[done] = np.clip(lead, self._lo[done], self._hi[done])
-        self.sign[done] = -self.sign[done]
-        self._acc[done] = 0.0
-        self._count[done] = 0
+    def _estimate(self, x, v, omega_hat, ok, dt) -> None:
+        p = self._p
+        a = np.where(ok, dt / p["response_time_s"], 0.0)
+        self._x_mean += a * (x - self._x_mean)
+        self._v_mean += a * (v - self._v_mean)
+        ref = np.exp(-1j * self._wd * self.t)
+        self._X += a * ((x - self._x_mean) * ref - self._X)
+        self._V += a * ((v - self._v_mean) * ref - self._V)
+        if self.t < float(np.min(p["warmup_s"])):
+            return
+        live = ok & (self.t >= p["warmup_s"]) & (np.abs(self._X) > 1e-9) & (p["dither"] > 0)
+        H = self._V / np.where(live, self._X, 1.0)
+        # the response lags the dither by w_d L in [0, pi): a phase beyond that is not a lag
+        lag_phase = np.mod(-np.angle(H), 2.0 * np.pi)
+        lag = np.where(lag_phase < np.pi, lag_phase / self._wd, 0.0)
+        self.lag_s = np.where(live, np.clip(lag, 0.0, p["max_lag_s"]), self.lag_s)
+        self.response_gain = np.where(live, np.abs(H), self.response_gain)
+        target = (p["kappa"] * np.maximum(omega_hat, 0.0) * self.lag_s
+                  / (1.0 + (self.response_gain / p["coupling_scale"]) ** 2))
+        self.target = np.where(live, np.clip(target, p["lead_min"], p["lead_max"]), self.target)
+        self.lead = np.where(live, self.lead + (dt / p["lead_time_s"]) * (self.target - self.lead), self.lead)

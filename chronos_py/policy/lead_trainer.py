@@ -3,11 +3,12 @@
     chronos-train --config policies/ca_lead.yaml --out policies/ca_lead.pt
 
 What is trained: the parameters of :class:`chronos_py.core.lead.LeadParams` (tracking gain,
-dither, window, extremum-seeking step, decay, initial lead). Why not a DQN: the paper's DQN acts
-every 10 ms on a myopic reward (gamma = 0.9 per step, a 0.1 s horizon), while leading a late-seeing
-group pays off over seconds; the DQN variants trained with delays (``ca_dqn_delay``) did not learn
-to lead enough (docs/policies.md). A low-dimensional adaptive law searched on the objective itself
-does.
+dither amplitude and period, averaging time of the lag estimate, lead per unit of Omega * L, the
+coupling scale above which the lead shrinks, the lead's time constant). Why not a DQN: the
+paper's DQN acts every 10 ms on a myopic reward (gamma = 0.9 per step, a 0.1 s horizon), while
+leading a late-seeing group pays off over seconds; the DQN trained with delays
+(``ca_dqn_delay``) did not learn to lead enough (docs/policies.md). A low-dimensional adaptive law
+searched on the objective itself does.
 
 Training distribution (every generation draws fresh groups, the same for every candidate: common
 random numbers): ``n_humans`` humans on a ring or complete graph, per-edge gain log-uniform in
@@ -32,12 +33,13 @@ from chronos_py.core.simulation import simulate_group
 
 # searched parameters: name -> (scale, low, high); "log" searches log(value)
 SEARCH_SPACE: dict[str, tuple[str, float, float]] = {
-    "gain": ("log", 0.3, 10.0),
-    "dither": ("lin", 0.05, 0.5),
-    "window_s": ("log", 1.0, 10.0),
-    "step": ("log", 0.2, 10.0),
-    "decay": ("log", 1e-4, 0.05),
-    "lead0": ("lin", 0.0, 1.2),
+    "gain": ("log", 1.0, 12.0),
+    "dither": ("log", 0.03, 0.4),
+    "dither_period_s": ("log", 0.8, 5.0),
+    "response_time_s": ("log", 3.0, 40.0),
+    "kappa": ("lin", 0.0, 2.5),
+    "coupling_scale": ("log", 0.05, 5.0),
+    "lead_time_s": ("log", 1.0, 30.0),
 }
 
 
@@ -62,10 +64,13 @@ class LeadTrainConfig:
     jitter_std: list = field(default_factory=lambda: [0.0, 0.4])      # rad/s per step
     delay_seconds: list = field(default_factory=lambda: [0.0, 0.3])   # per human
     loss_weight: float = 3.0
-    init_mean: dict = field(default_factory=lambda: asdict(LeadParams()))
+    init_mean: dict = field(default_factory=lambda: {k: v for k, v in asdict(LeadParams()).items()
+                                                     if k in SEARCH_SPACE})
     init_std: float = 0.5          # in the search's (log/linear, range-normalized) units
     min_std: float = 0.05
-    fixed: dict = field(default_factory=lambda: {"lead_min": -0.2, "lead_max": 1.6, "naive_pole_rate": 30.0})
+    fixed: dict = field(default_factory=lambda: {"lead0": 0.0, "lead_min": 0.0, "lead_max": 1.6,
+                                                 "warmup_s": 5.0, "max_lag_s": 0.6,
+                                                 "naive_pole_rate": 30.0})
     eval_seconds: float = 300.0
     eval_jitter_std: float = 0.3
 
@@ -151,7 +156,7 @@ def evaluate_candidates(cfg: LeadTrainConfig, candidates: list[dict], groups: Tr
     """<r_net> (P + 1, G): row 0 the naive avatar, then each candidate, on the same groups/noise."""
     G = groups.K.shape[0]
     P = len(candidates) + 1
-    naive = {"gain": 0.0, "dither": 0.0, "step": 0.0, "decay": 0.0, "lead0": 0.0}
+    naive = {"gain": 0.0, "dither": 0.0, "lead0": 0.0}
     rows = [naive] + candidates
     arrays = {}
     for f in fields(LeadParams):

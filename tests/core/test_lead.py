@@ -1,4 +1,4 @@
-"""The delay-compensating avatar (core.lead): naive limit, lead locking, drift-free seeking."""
+"""The delay-compensating avatar (core.lead): naive limit, lead locking, lag estimate, lead."""
 
 import math
 
@@ -12,7 +12,7 @@ from chronos_py.core.avatars import NaiveController
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 from chronos_py.core.simulation import simulate_group
 
-NAIVE_LIKE = dict(gain=0.0, dither=0.0, step=0.0, decay=0.0, lead0=0.0)
+NAIVE_LIKE = dict(gain=0.0, dither=0.0, lead0=0.0)
 
 
 @settings(max_examples=25, deadline=None)
@@ -33,7 +33,7 @@ def test_without_tracking_and_seeking_it_is_the_naive_avatar(seed, n):
 @pytest.mark.parametrize("delta", [0.0, 0.5, 1.2])
 def test_locks_at_the_requested_lead_on_a_free_oscillator(delta):
     """One uncoupled human at 4 rad/s: the avatar settles delta ahead of it (arg q_a -> delta)."""
-    ctrl = LeadSeekingController(LeadParams(gain=3.0, dither=0.0, step=0.0, decay=0.0, lead0=delta))
+    ctrl = LeadSeekingController(LeadParams(gain=3.0, dither=0.0, lead0=delta))
     ctrl.reset(1)
     th_h, th_a, dt = 0.0, 2.0, 0.01
     for _ in range(3000):
@@ -43,21 +43,28 @@ def test_locks_at_the_requested_lead_on_a_free_oscillator(delta):
     assert abs(float(wrap(th_a - th_h - delta))) < 0.05
 
 
-def test_slope_estimate_ignores_a_linear_drift_of_r():
-    """Open loop: the humans' coherence ramps up linearly whatever the avatar does; a drift-free
-    slope estimate leaves the lead where it started (a naive two-point estimate would not)."""
-    p = LeadParams(gain=2.0, dither=0.3, window_s=1.0, step=5.0, decay=0.0, lead0=0.4)
+@pytest.mark.parametrize("tau_s", [0.0, 0.1, 0.25])
+def test_lag_estimate_recovers_the_humans_reaction_delay(tau_s):
+    """Open loop: humans whose velocity follows the avatar's relative phase tau_s late (plus
+    noise) - the demodulated response gives L = tau_s and G = their response gain."""
+    rng = np.random.default_rng(1)
+    p = LeadParams(gain=4.0, dither=0.2, dither_period_s=2.0, response_time_s=20.0, kappa=0.0)
     ctrl = LeadSeekingController(p)
     ctrl.reset(1)
-    dt, T = 0.01, 30.0
-    for k in range(int(T / dt)):
-        t = k * dt
-        r = 0.2 + 0.7 * t / T                       # coherence of two humans = cos(spread / 2)
-        half = math.acos(r)
-        theta = np.array([[4.0 * t + half, 4.0 * t - half, 0.0]])
-        ctrl.step(wrap(theta), np.array([True, True, False]), dt)
-    assert ctrl.windows[0] >= 25
-    assert abs(ctrl.lead[0] - 0.4) < 0.02
+    dt, n, G = 0.01, 4, 0.5
+    lag = int(round(tau_s / dt))
+    hum = np.zeros(n)
+    th_a = 0.0
+    xs = [0.0] * (lag + 1)
+    for k in range(6000):
+        x = float(wrap(th_a - np.angle(np.exp(1j * hum).mean())))
+        xs.append(x)
+        omega = ctrl.step(np.r_[hum, th_a][None], np.r_[np.ones(n, bool), False], dt)[0]
+        th_a = float(wrap(th_a + omega * dt))
+        # each human: 4 rad/s + G * (avatar's relative phase tau_s ago) + white velocity noise
+        hum = wrap(hum + dt * (4.0 + G * xs[-1 - lag] + 0.3 * rng.standard_normal(n)))
+    assert ctrl.lag_s[0] == pytest.approx(tau_s, abs=0.03)
+    assert ctrl.response_gain[0] == pytest.approx(G, rel=0.25)
 
 
 def test_seeks_a_lead_when_the_humans_react_late():
@@ -69,20 +76,21 @@ def test_seeks_a_lead_when_the_humans_react_late():
 
     def run(ctrl, seed=3):
         rng = np.random.default_rng(seed)
-        freq = lambda k: means[None] + 0.3 * rng.standard_normal((2, n))  # noqa: E731
-        res = simulate_group(K, np.full((2, n + 1), np.pi / 2), freq, steps, dt, ctrl,
+        freq = lambda k: means[None] + 0.3 * rng.standard_normal((4, n))  # noqa: E731
+        res = simulate_group(K, np.full((4, n + 1), np.pi / 2), freq, steps, dt, ctrl,
                              delay_steps=np.full(n, 30))
         return res.mean_r_net.mean()
 
-    seeker = LeadSeekingController(LeadParams(lead0=0.0))
+    seeker = LeadSeekingController(LeadParams(lead0=0.0, kappa=1.0, coupling_scale=1.0))
     r_seek = run(seeker)
     r_naive = run(NaiveController())
-    assert seeker.lead.mean() > 0.5
+    assert 0.15 < seeker.lag_s.mean() < 0.6  # the estimate is noisy in a group of five
+    assert seeker.lead.mean() > 0.6  # ~ omega * L
     assert r_seek > r_naive + 0.02
 
 
 def test_per_row_parameters_and_set_lead():
-    p = LeadParams(gain=np.array([0.0, 2.0]), dither=0.0, step=0.0, lead0=np.array([0.0, 0.8]))
+    p = LeadParams(gain=np.array([0.0, 2.0]), dither=0.0, lead0=np.array([0.0, 0.8]))
     ctrl = LeadSeekingController(p)
     assert ctrl.lead.tolist() == [0.0, 0.8]
     ctrl.set_lead(5.0)  # clipped to lead_max
@@ -91,14 +99,14 @@ def test_per_row_parameters_and_set_lead():
 
 @settings(max_examples=30, deadline=None)
 @given(st.fixed_dictionaries({"gain": st.floats(0, 20), "dither": st.floats(0, 1),
-                              "window_s": st.floats(0.1, 20), "step": st.floats(0, 20),
-                              "decay": st.floats(0, 1), "lead0": st.floats(-0.2, 1.6)}))
+                              "dither_period_s": st.floats(0.1, 20), "kappa": st.floats(0, 3),
+                              "coupling_scale": st.floats(0.01, 100), "lead0": st.floats(0, 1.6)}))
 def test_params_round_trip(d):
     p = LeadParams(**d).validate()
     assert LeadParams.from_dict(p.to_dict()) == p
 
 
-@pytest.mark.parametrize("bad", [{"gain": -1.0}, {"window_s": 0.0}, {"dither": float("nan")},
+@pytest.mark.parametrize("bad", [{"gain": -1.0}, {"dither_period_s": 0.0}, {"dither": float("nan")},
                                  {"lead_min": 1.0, "lead_max": 0.0}])
 def test_invalid_params_are_rejected(bad):
     with pytest.raises(ValueError):

@@ -15,7 +15,7 @@ from chronos_py.policy.kinds import KIND_LEAD
 from chronos_py.policy.lead_trainer import LeadTrainConfig, train_lead
 from chronos_py.policy.runtime import PolicyError, load_policy
 
-PARAMS = LeadParams(gain=1.5, dither=0.2, window_s=2.0, step=1.0, decay=0.001, lead0=0.3)
+PARAMS = LeadParams(gain=1.5, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=1.0, lead0=0.3)
 
 
 def _save(tmp_path, params=PARAMS, module_gain=None, drop=None):
@@ -45,7 +45,7 @@ def test_scripted_law_matches_the_numpy_controller(tmp_path):
     ctrl_np.reset(4)
     theta = rng.uniform(-np.pi, np.pi, (4, 6))
     obs = np.r_[np.ones(5, bool), False]
-    for _ in range(500):  # several windows: the seeker runs identically on both
+    for _ in range(500):  # past the warm-up: the lag estimate and the lead run identically on both
         theta = wrap(theta + 0.01 * rng.uniform(3, 5, theta.shape))
         np.testing.assert_allclose(ctrl_pt.step(theta, obs, 0.01), ctrl_np.step(theta, obs, 0.01), atol=1e-4)
     np.testing.assert_allclose(ctrl_pt.lead, ctrl_np.lead, atol=1e-5)

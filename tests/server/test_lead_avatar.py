@@ -16,7 +16,7 @@ from chronos_py.policy.runtime import load_policy
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
 
-PARAMS = LeadParams(gain=2.0, dither=0.2, window_s=0.25, step=4.0, decay=0.0, lead0=0.3)
+PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=0.5, response_time_s=0.5, warmup_s=0.2, lead_time_s=0.2, lead0=0.3)
 
 
 def _policy(tmp_path):
@@ -55,7 +55,7 @@ def test_lead_carries_over_between_trials(port, tmp_path):
             coord.set_state("trial", 0)
             run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
             first = coord._lead_memory[path]
-            assert first.windows[0] >= 2
+            assert first.t > 1.0 and abs(float(first.lead[0]) - PARAMS.lead0) > 1e-6  # the lead moved
             lead_after_first = float(first.lead[0])
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=1, avatar=spec))
             second = coord._lead_memory[path]
