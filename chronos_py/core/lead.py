@@ -101,6 +101,7 @@ class LeadSeekingController:
         # TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - x) here
         self.law = law
         self._start_lead: np.ndarray | None = None  # set_lead(): where later resets start
+        self._start_state: dict | None = None  # continue_from(): the estimator state resets restore
         self.omega_a = np.zeros(1)
         self.reset(max(int(np.size(getattr(params, f.name))) for f in fields(params)))
 
@@ -129,6 +130,10 @@ class LeadSeekingController:
         self._V = np.zeros(B, complex)
         self._prev: np.ndarray | None = None
         self.last_action = self.last_q = self.last_xi = None
+        st = self._start_state
+        if st is not None and st["lead"].shape == (B,):
+            for k, v in st.items():
+                setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
 
     def set_lead(self, lead) -> None:
         """Continue from ``lead`` (rad, scalar or (B,)), e.g. the previous trial's; later
@@ -136,6 +141,16 @@ class LeadSeekingController:
         self._start_lead = np.atleast_1d(np.asarray(lead, float)).copy()
         self.lead = np.clip(np.broadcast_to(self._start_lead, self.lead.shape).copy(),
                             self._p["lead_min"], self._p["lead_max"])
+
+    _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V")
+
+    def continue_from(self, other: "LeadSeekingController") -> None:
+        """Start (now and at every later ``reset`` of the same batch size) from ``other``'s lead and
+        lag estimate, e.g. the previous trial's avatar with the same people: the estimate then
+        needs no new warm-up and the dither keeps its phase."""
+        self._start_state = {k: (v.copy() if isinstance(v, np.ndarray) else v)
+                             for k, v in ((k, getattr(other, k)) for k in self._STATE)}
+        self.reset(len(self.lead))
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
         p = self._p

@@ -358,10 +358,10 @@ class Coordinator:
                     raise ValueError("a CA avatar needs a policy (path or bundled name)")
                 pol = self.preload_policy(av.policy)
                 ctrl = pol.make_controller(initial_omega=av.initial_omega)
-                if hasattr(ctrl, "set_lead"):
+                if hasattr(ctrl, "continue_from"):
                     prev = self._lead_memory.get(av.policy)
                     if prev is not None:
-                        ctrl.set_lead(prev.lead)
+                        ctrl.continue_from(prev)
                     self._lead_memory[av.policy] = ctrl
                 policy_dt = float(pol.dt)
                 policy_name = str(getattr(pol, "path", av.policy))

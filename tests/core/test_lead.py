@@ -121,3 +121,18 @@ def test_set_lead_survives_reset():
     ctrl.set_lead(0.9)
     ctrl.reset(2)
     assert ctrl.lead.tolist() == [0.9, 0.9]
+
+
+def test_continue_from_carries_the_estimate_across_resets():
+    rng = np.random.default_rng(0)
+    a = LeadSeekingController(LeadParams(warmup_s=0.5, response_time_s=2.0))
+    a.reset(1)
+    theta = rng.uniform(-np.pi, np.pi, (1, 4))
+    for _ in range(300):
+        theta = wrap(theta + 0.01 * np.array([[4.0, 4.2, 3.9, 4.1]]))
+        a.step(theta, np.array([True, True, True, False]), 0.01)
+    b = LeadSeekingController(LeadParams(warmup_s=0.5, response_time_s=2.0))
+    b.continue_from(a)
+    b.reset(1)  # what the server's avatar host does with a new controller
+    assert b.t == pytest.approx(a.t) and b.lead.tolist() == a.lead.tolist()
+    assert b._X.tolist() == a._X.tolist() and b._X is not a._X

@@ -60,7 +60,8 @@ def test_lead_carries_over_between_trials(port, tmp_path):
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=1, avatar=spec))
             second = coord._lead_memory[path]
             assert second is not first
-            assert float(second.lead[0]) == pytest.approx(lead_after_first)
+            assert float(second.lead[0]) == pytest.approx(lead_after_first, abs=0.05)
+            assert second.t > first.t - 0.1  # the dither and the estimate continue (not t = 0)
         finally:
             for c in clients:
                 c.close()
