@@ -176,7 +176,8 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
         for name in trace[0]:
             sec[name] = float(np.mean([t.get(name, 0) for t in trace])) / 1e6
     return {"n": n, "graph": graph, "load": load, "present": present, "ticks": ticks, "missed": int(missed),
-            "late_p99_ms": pct_ms(late, 99),
+            "late_p99_ms": pct_ms(late, 99), "late_max_ms": pct_ms(late, 100),
+            "proc_max_ms": pct_ms(proc, 100),
             "views_p50_ms": pct_ms(views, 50), "views_p99_ms": pct_ms(views, 99),
             "proc_p50_ms": pct_ms(proc, 50), "proc_p99_ms": pct_ms(proc, 99),
             "sections_mean_ms": sec, "load_avg_1min": os.getloadavg()[0],
@@ -216,7 +217,8 @@ def main(argv=None) -> int:
                 rows.append(r)
                 print(f"  {graph:8s} N={n:4d}  missed {r['missed']:4d}  late p99 {r['late_p99_ms']:7.3f} ms  "
                       f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms  "
-                      f"whole tick p50 {r['proc_p50_ms']:6.3f} p99 {r['proc_p99_ms']:6.3f} ms  "
+                      f"whole tick p50 {r['proc_p50_ms']:6.3f} p99 {r['proc_p99_ms']:6.3f} max {r['proc_max_ms']:6.2f} ms  "
+                      f"late max {r['late_max_ms']:6.2f} ms  "
                       f"accepted {100 * r['accepted_rate']:5.1f} %  present {r['present']}  "
                       f"load {r['load_avg_1min']:.1f}  {'PASS' if r['passed'] else 'FAIL'}", flush=True)
                 if r["sections_mean_ms"]:
