@@ -12,7 +12,10 @@ Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``
   observed humans' mean phase velocity);
 * ``x = arg q_a``, ``q_a = mean_j e^{i(theta_a - theta_j)}``: the avatar's phase relative to the
   observed humans (rad); ``omega_a = omega_hat + gain * wrap(delta - x)``, with
-  ``delta = lead + dither * sin(2 pi t / dither_period_s)``;
+  ``delta = lead + a * sin(2 pi t / dither_period_s)``; the dither amplitude
+  ``a = min(dither, dither_response / G)`` keeps the humans' response G a (rad/s) - the signal of
+  the lag estimate - near ``dither_response``: weakly coupled groups get up to ``dither``, strongly
+  coupled ones (whose response is strong) less;
 * lag estimate: the humans' mean phase velocity v responds to x after the loop lag L, with a gain
   G (the avatar's effective coupling): at the dither frequency w_d, V = G e^{-i w_d L} X, where X
   and V are the complex demodulates of x and v (exponential averages over ``response_time_s``
@@ -43,7 +46,8 @@ class LeadParams:
     """Parameters of :class:`LeadSeekingController` (scalars, or arrays (B,) for a batch)."""
 
     gain: float = 4.0              # 1/s: phase-tracking gain on wrap(delta - x)
-    dither: float = 0.1            # rad: sinusoidal dither amplitude on the lead
+    dither: float = 0.1            # rad: largest sinusoidal dither amplitude on the lead
+    dither_response: float = 1e9   # rad/s: amplitude a = min(dither, dither_response / G)
     dither_period_s: float = 2.0   # s
     response_time_s: float = 20.0  # s: averaging time of the lag estimate
     kappa: float = 1.0             # lead per unit omega_hat * L
@@ -75,7 +79,8 @@ class LeadParams:
         for name in ("gain", "dither", "kappa", "warmup_s", "max_lag_s", "naive_pole_rate"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(f"LeadParams.{name} must be >= 0")
-        for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale"):
+        for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale",
+                     "dither_response"):
             if np.any(np.asarray(getattr(self, name)) <= 0):
                 raise ValueError(f"LeadParams.{name} must be > 0")
         if np.any(np.asarray(self.lead_min) > np.asarray(self.lead_max)):
@@ -87,7 +92,7 @@ class LeadSeekingController:
     """Core controller protocol: ``reset(B)``, ``step(theta (B, n), observed, dt) -> omega_a (B,)``.
 
     State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` the current lead (rad),
-    ``delta`` lead plus dither (rad), ``lag_s`` the estimated loop lag L (s), ``response_gain``
+    ``delta`` lead plus dither (rad), ``dither_amplitude`` (rad), ``lag_s`` the estimated loop lag L (s), ``response_gain``
     G (rad/s per rad), ``target`` the lead target (rad). ``lead`` may be carried into the next
     trial of the same people with :meth:`set_lead`.
     """
@@ -120,6 +125,7 @@ class LeadSeekingController:
             start = np.broadcast_to(self._start_lead, (B,)).copy()
         self.lead = np.clip(start, p["lead_min"], p["lead_max"])
         self.delta = self.lead.copy()
+        self.dither_amplitude = p["dither"].copy()
         self.target = self.lead.copy()
         self.lag_s = np.zeros(B)
         self.response_gain = np.zeros(B)
@@ -167,7 +173,9 @@ class LeadSeekingController:
             self._estimate(x, v, omega_hat, any_obs, dt)
         self._prev = others.copy()
         self.t += dt
-        self.delta = self.lead + p["dither"] * np.sin(self._wd * self.t)
+        amp = np.minimum(p["dither"], p["dither_response"] / np.maximum(self.response_gain, 1e-9))
+        self.dither_amplitude = np.where(self.response_gain > 0, amp, p["dither"])
+        self.delta = self.lead + self.dither_amplitude * np.sin(self._wd * self.t)
         if self.law is None:
             new = omega_hat + p["gain"] * wrap(self.delta - x)
             self.last_xi = xi

@@ -35,6 +35,7 @@ from chronos_py.core.simulation import simulate_group
 SEARCH_SPACE: dict[str, tuple[str, float, float]] = {
     "gain": ("log", 1.0, 12.0),
     "dither": ("log", 0.03, 0.4),
+    "dither_response": ("log", 0.003, 0.3),
     "dither_period_s": ("log", 0.8, 5.0),
     "response_time_s": ("log", 3.0, 40.0),
     "kappa": ("lin", 0.0, 2.5),
