@@ -52,7 +52,8 @@ class AvatarState(RecordModel):
     action: int | None = Field(default=None, description="action index of the last substep (CA)")
     delta_omega: float | None = None
     q_values: list[float] | None = Field(default=None, description="Q-values of the last substep (CA)")
-    xi: list[float] | None = Field(default=None, description="CA input of the last substep")
+    xi: list[float] | None = Field(default=None, description="CA input of the last substep (a ca_lead_v1 "
+                                   "policy: [arg q_a, 1 - |q_a|, omega_hat, delta])")
 
 
 class SlotAssignment(RecordModel):
