@@ -624,7 +624,7 @@ class Coordinator:
                 if self.on_tick is not None:
                     self.on_tick(k)
         finally:
-            pass
+            self._sink.flush()  # records the tick thread put after its last tick (e.g. in on_tick)
 
     def _end_window(self) -> None:
         if self._window_held:
