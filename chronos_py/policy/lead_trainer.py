@@ -14,7 +14,9 @@ Training distribution (every generation draws fresh groups, the same for every c
 random numbers): ``n_humans`` humans on a ring or complete graph, per-edge gain log-uniform in
 ``coupling`` (the avatar's edges too, avatar connected to all, bidirectional), natural-frequency
 centre and spread uniform, per-step jitter uniform in ``jitter_std``, a reaction delay per human
-uniform in ``delay_seconds`` (not told to the avatar), random initial phases. The fitness of a
+(not told to the avatar): the group's delay uniform in ``delay_seconds`` plus a per-human offset
+uniform in +-``delay_spread_s`` (``None``: every human's delay uniform in ``delay_seconds``), random
+initial phases. The fitness of a
 candidate is computed against the naive avatar on the same groups and noise:
 ``mean(d) + loss_weight * mean(min(d, 0))`` with d = <r_net>(candidate) - <r_net>(naive) per group,
 so a candidate is punished for every group where it does worse than the naive avatar.
@@ -63,7 +65,8 @@ class LeadTrainConfig:
     omega_center: list = field(default_factory=lambda: [2.5, 6.0])    # rad/s
     omega_spread: list = field(default_factory=lambda: [0.2, 3.5])    # rad/s, half-width
     jitter_std: list = field(default_factory=lambda: [0.0, 0.4])      # rad/s per step
-    delay_seconds: list = field(default_factory=lambda: [0.0, 0.3])   # per human
+    delay_seconds: list = field(default_factory=lambda: [0.0, 0.3])   # the group's delay tau_g
+    delay_spread_s: float | None = 0.05  # per human tau_g + U[-spread, spread]; None: each human U[delay_seconds]
     loss_weight: float = 3.0
     init_mean: dict = field(default_factory=lambda: {k: v for k, v in asdict(LeadParams()).items()
                                                      if k in SEARCH_SPACE})
@@ -136,7 +139,12 @@ def draw_groups(cfg: LeadTrainConfig, n: int, count: int, rng: np.random.Generat
     spread = rng.uniform(*cfg.omega_spread, size=(count, 1))
     means = center + spread * rng.uniform(-1.0, 1.0, size=(count, n))
     jitter = rng.uniform(*cfg.jitter_std, size=count)
-    delay = np.round(rng.uniform(*cfg.delay_seconds, size=(count, n)) / cfg.dt).astype(np.int64)
+    if cfg.delay_spread_s is None:
+        delay_s = rng.uniform(*cfg.delay_seconds, size=(count, n))
+    else:
+        delay_s = (rng.uniform(*cfg.delay_seconds, size=(count, 1))
+                   + rng.uniform(-cfg.delay_spread_s, cfg.delay_spread_s, size=(count, n)))
+    delay = np.round(np.maximum(delay_s, 0.0) / cfg.dt).astype(np.int64)
     theta0 = rng.uniform(-np.pi, np.pi, size=(count, n + 1))
     return TrainingGroups(K, means, jitter, delay, theta0)
 

@@ -102,3 +102,15 @@ def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path):
     assert pol.kind == KIND_LEAD
     assert pol.metadata["training_summary"]["generations"] == 2
     assert (tmp_path / "trained.curves.csv").read_text().count("\n") == 3
+
+
+def test_training_groups_share_a_delay_with_individual_spread():
+    from chronos_py.policy.lead_trainer import draw_groups
+
+    cfg = LeadTrainConfig(delay_seconds=[0.0, 0.3], delay_spread_s=0.05)
+    g = draw_groups(cfg, 7, 50, np.random.default_rng(0))
+    spread = g.delay_steps.max(axis=1) - g.delay_steps.min(axis=1)
+    assert spread.max() <= 11 and g.delay_steps.max() <= 35 and g.delay_steps.min() >= 0
+    assert np.ptp(g.delay_steps.mean(axis=1)) > 15  # the groups' delays cover the range
+    indep = draw_groups(LeadTrainConfig(delay_spread_s=None), 7, 50, np.random.default_rng(0))
+    assert (indep.delay_steps.max(axis=1) - indep.delay_steps.min(axis=1)).mean() > 15
