@@ -26,3 +26,21 @@ def test_shipped_policy_loads_and_matches_its_config(name, kind):
     theta = np.tile(np.linspace(0, 1, 6), (2, 1))
     omega = ctrl.step(theta, np.array([True] * 5 + [False]), 0.01)
     assert omega.shape == (2,) and np.all(np.abs(omega) <= 0.5 + 1e-12)  # one step from 0
+
+
+def test_shipped_lead_policy_matches_its_config_and_runs():
+    from chronos_py.core.lead import LeadParams, LeadSeekingController
+    from chronos_py.policy.lead_trainer import LeadTrainConfig
+
+    pol = load_policy("ca_lead.pt")
+    assert pol.kind == "ca_lead_v1" and pol.dt == 0.01 and pol.output_dim == 1
+    cfg = LeadTrainConfig.from_dict(yaml.safe_load(resources.find("policies", "ca_lead.yaml").read_text()))
+    assert LeadTrainConfig.from_dict(dict(pol.metadata["training_config"], name=cfg.name)) == cfg
+    assert pol.metadata["seed"] == cfg.seed
+    assert set(pol.metadata["evaluation"]["groups"]) == {"alderisio_g1", "alderisio_g2", "calabrese"}
+    params = LeadParams.from_dict(pol.metadata["lead_params"]).validate()
+    ctrl = pol.make_controller()
+    assert isinstance(ctrl, LeadSeekingController) and ctrl.params == params
+    ctrl.reset(2)
+    omega = ctrl.step(np.tile(np.linspace(0, 1, 6), (2, 1)), np.array([True] * 5 + [False]), 0.01)
+    assert omega.shape == (2,) and np.all(np.isfinite(omega))
