@@ -94,7 +94,7 @@ class LeadSeekingController:
     State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` the current lead (rad),
     ``delta`` lead plus dither (rad), ``dither_amplitude`` (rad), ``lag_s`` the estimated loop lag L (s), ``response_gain``
     G (rad/s per rad), ``target`` the lead target (rad). ``lead`` may be carried into the next
-    trial of the same people with :meth:`set_lead`.
+    trial of the same people with :meth:`continue_from`.
     """
 
     def __init__(self, params: LeadParams = LeadParams(), bounds: tuple[float, float] = OMEGA_BOUNDS,
@@ -105,7 +105,6 @@ class LeadSeekingController:
         # law: optional callable (B, 4) [x, 1 - |q_a|, omega_hat, delta] -> omega_a (B,), e.g. a
         # TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - x) here
         self.law = law
-        self._start_lead: np.ndarray | None = None  # set_lead(): where later resets start
         self._start_state: dict | None = None  # continue_from(): the estimator state resets restore
         self.omega_a = np.zeros(1)
         self.reset(max(int(np.size(getattr(params, f.name))) for f in fields(params)))
@@ -120,10 +119,7 @@ class LeadSeekingController:
         self._naive.reset(B)
         self._wd = 2.0 * np.pi / p["dither_period_s"]
         self.omega_a = np.full(B, self.initial_omega)
-        start = p["lead0"].copy()
-        if self._start_lead is not None and self._start_lead.size in (1, B):
-            start = np.broadcast_to(self._start_lead, (B,)).copy()
-        self.lead = np.clip(start, p["lead_min"], p["lead_max"])
+        self.lead = np.clip(p["lead0"].copy(), p["lead_min"], p["lead_max"])
         self.delta = self.lead.copy()
         self.dither_amplitude = p["dither"].copy()
         self.target = self.lead.copy()
@@ -140,13 +136,6 @@ class LeadSeekingController:
         if st is not None and st["lead"].shape == (B,):
             for k, v in st.items():
                 setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
-
-    def set_lead(self, lead) -> None:
-        """Continue from ``lead`` (rad, scalar or (B,)), e.g. the previous trial's; later
-        ``reset`` calls start from it too (instead of ``lead0``)."""
-        self._start_lead = np.atleast_1d(np.asarray(lead, float)).copy()
-        self.lead = np.clip(np.broadcast_to(self._start_lead, self.lead.shape).copy(),
-                            self._p["lead_min"], self._p["lead_max"])
 
     _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V")
 

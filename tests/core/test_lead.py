@@ -89,12 +89,10 @@ def test_seeks_a_lead_when_the_humans_react_late():
     assert r_seek > r_naive + 0.02
 
 
-def test_per_row_parameters_and_set_lead():
-    p = LeadParams(gain=np.array([0.0, 2.0]), dither=0.0, lead0=np.array([0.0, 0.8]))
+def test_per_row_parameters():
+    p = LeadParams(gain=np.array([0.0, 2.0]), dither=0.0, lead0=np.array([0.0, 5.0]))
     ctrl = LeadSeekingController(p)
-    assert ctrl.lead.tolist() == [0.0, 0.8]
-    ctrl.set_lead(5.0)  # clipped to lead_max
-    assert ctrl.lead.tolist() == [p.lead_max, p.lead_max]
+    assert ctrl.lead.tolist() == [0.0, p.lead_max]  # lead0 clipped to lead_max
 
 
 @settings(max_examples=30, deadline=None)
@@ -113,14 +111,6 @@ def test_invalid_params_are_rejected(bad):
         LeadParams(**bad).validate()
     with pytest.raises(ValueError, match="unknown"):
         LeadParams.from_dict({"gian": 1.0})
-
-
-def test_set_lead_survives_reset():
-    ctrl = LeadSeekingController(LeadParams(lead0=0.1))
-    ctrl.reset(2)
-    ctrl.set_lead(0.9)
-    ctrl.reset(2)
-    assert ctrl.lead.tolist() == [0.9, 0.9]
 
 
 def test_continue_from_carries_the_estimate_across_resets():
