@@ -13,14 +13,18 @@ Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``
 * ``x = arg q_a``, ``q_a = mean_j e^{i(theta_a - theta_j)}``: the avatar's phase relative to the
   observed humans (rad); ``omega_a = omega_hat + gain * wrap(delta - x)``, with
   ``delta = lead + a * sin(2 pi t / dither_period_s)``; the dither amplitude
-  ``a = min(dither, dither_response / G)`` keeps the humans' response G a (rad/s) - the signal of
-  the lag estimate - near ``dither_response``: weakly coupled groups get up to ``dither``, strongly
-  coupled ones (whose response is strong) less;
+  ``a = max(dither_min, min(dither, dither_response / G))`` keeps the humans' response G a (rad/s)
+  - the signal of the lag estimate - near ``dither_response``: weakly coupled groups get up to
+  ``dither``, strongly coupled ones (whose response is strong) less, never below ``dither_min``;
 * lag estimate: the humans' mean phase velocity v responds to x after the loop lag L, with a gain
   G (the avatar's effective coupling): at the dither frequency w_d, V = G e^{-i w_d L} X, where X
   and V are the complex demodulates of x and v (exponential averages over ``response_time_s``
   of (x - mean) e^{-i w_d t} and (v - mean) e^{-i w_d t}). So ``L = -arg(V / X) / w_d`` and
-  ``G = |V / X|`` (rad/s per rad);
+  ``G = |V / X|`` (rad/s per rad). With ``min_snr > 0`` a noise floor is used as well (measured
+  velocities are noisy; over the network they are differences of Algorithm 1's 40 Hz phase
+  estimates, and noise inflates |V|): N = the same demodulate of v at an off frequency
+  1.37 w_d that nothing drives, ``G = sqrt(max(|V|^2 - |N|^2, 0)) / |X|``, and L, G and the lead
+  are only updated while ``|V|^2 >= min_snr |N|^2`` (they hold otherwise);
 * lead target ``kappa * max(omega_hat, 0) * L / (1 + (G / coupling_scale)^2)`` (rad), clipped
   to [lead_min, lead_max]; ``lead`` follows it with time constant ``lead_time_s`` after
   ``warmup_s``. The 1 / (1 + (G / coupling_scale)^2) factor gives strongly coupled groups (large G),
@@ -40,6 +44,10 @@ import numpy as np
 from .angles import wrap
 from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
 
+#: the noise floor of the lag estimate is measured at this multiple of the dither frequency
+#: (not a harmonic of it, close enough for the velocity noise to be about as strong)
+OFF_FREQUENCY_RATIO = 1.37
+
 
 @dataclass(frozen=True)
 class LeadParams:
@@ -47,7 +55,9 @@ class LeadParams:
 
     gain: float = 4.0              # 1/s: phase-tracking gain on wrap(delta - x)
     dither: float = 0.1            # rad: largest sinusoidal dither amplitude on the lead
-    dither_response: float = 1e9   # rad/s: amplitude a = min(dither, dither_response / G)
+    dither_response: float = 1e9   # rad/s: amplitude a = max(dither_min, min(dither, dither_response / G))
+    dither_min: float = 0.0        # rad
+    min_snr: float = 0.0           # > 0: noise floor on; update only while |V|^2 >= min_snr |N|^2
     dither_period_s: float = 2.0   # s
     response_time_s: float = 20.0  # s: averaging time of the lag estimate
     kappa: float = 1.0             # lead per unit omega_hat * L
@@ -76,7 +86,8 @@ class LeadParams:
             v = np.asarray(getattr(self, f.name), float)
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"LeadParams.{f.name} must be finite, got {v}")
-        for name in ("gain", "dither", "kappa", "warmup_s", "max_lag_s", "naive_pole_rate"):
+        for name in ("gain", "dither", "dither_min", "min_snr", "kappa", "warmup_s", "max_lag_s",
+                     "naive_pole_rate"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(f"LeadParams.{name} must be >= 0")
         for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale",
@@ -130,6 +141,8 @@ class LeadSeekingController:
         self._v_mean = np.zeros(B)
         self._X = np.zeros(B, complex)
         self._V = np.zeros(B, complex)
+        self._N = np.zeros(B, complex)  # noise-floor demodulate (off frequency)
+        self.snr = np.zeros(B)
         self._prev: np.ndarray | None = None
         self.last_action = self.last_q = self.last_xi = None
         st = self._start_state
@@ -137,7 +150,7 @@ class LeadSeekingController:
             for k, v in st.items():
                 setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
 
-    _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V")
+    _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V", "_N")
 
     def continue_from(self, other: "LeadSeekingController") -> None:
         """Start (now and at every later ``reset`` of the same batch size) from ``other``'s lead and
@@ -163,7 +176,8 @@ class LeadSeekingController:
         self._prev = others.copy()
         self.t += dt
         amp = np.minimum(p["dither"], p["dither_response"] / np.maximum(self.response_gain, 1e-9))
-        self.dither_amplitude = np.where(self.response_gain > 0, amp, p["dither"])
+        amp = np.where(self.response_gain > 0, amp, p["dither"])
+        self.dither_amplitude = np.maximum(amp, p["dither_min"])
         self.delta = self.lead + self.dither_amplitude * np.sin(self._wd * self.t)
         if self.law is None:
             new = omega_hat + p["gain"] * wrap(self.delta - x)
@@ -183,15 +197,22 @@ class LeadSeekingController:
         ref = np.exp(-1j * self._wd * self.t)
         self._X += a * ((x - self._x_mean) * ref - self._X)
         self._V += a * ((v - self._v_mean) * ref - self._V)
+        self._N += a * ((v - self._v_mean) * np.exp(-1j * OFF_FREQUENCY_RATIO * self._wd * self.t) - self._N)
         if self.t < float(np.min(p["warmup_s"])):
             return
-        live = ok & (self.t >= p["warmup_s"]) & (np.abs(self._X) > 1e-9) & (p["dither"] > 0)
+        floor = p["min_snr"] > 0
+        v2, n2 = np.abs(self._V) ** 2, np.abs(self._N) ** 2
+        self.snr = v2 / np.maximum(n2, 1e-300)
+        live = (ok & (self.t >= p["warmup_s"]) & (np.abs(self._X) > 1e-9)
+                & ((p["dither"] > 0) | (p["dither_min"] > 0)) & (~floor | (v2 >= p["min_snr"] * n2)))
         H = self._V / np.where(live, self._X, 1.0)
         # the response lags the dither by w_d L in [0, pi): a phase beyond that is not a lag
         lag_phase = np.mod(-np.angle(H), 2.0 * np.pi)
         lag = np.where(lag_phase < np.pi, lag_phase / self._wd, 0.0)
         self.lag_s = np.where(live, np.clip(lag, 0.0, p["max_lag_s"]), self.lag_s)
-        self.response_gain = np.where(live, np.abs(H), self.response_gain)
+        gain = np.where(floor, np.sqrt(np.maximum(v2 - n2, 0.0)) / np.maximum(np.abs(self._X), 1e-9),
+                        np.abs(H))
+        self.response_gain = np.where(live, gain, self.response_gain)
         target = (p["kappa"] * np.maximum(omega_hat, 0.0) * self.lag_s
                   / (1.0 + (self.response_gain / p["coupling_scale"]) ** 2))
         self.target = np.where(live, np.clip(target, p["lead_min"], p["lead_max"]), self.target)

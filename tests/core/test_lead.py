@@ -126,3 +126,32 @@ def test_continue_from_carries_the_estimate_across_resets():
     b.reset(1)  # what the server's avatar host does with a new controller
     assert b.t == pytest.approx(a.t) and b.lead.tolist() == a.lead.tolist()
     assert b._X.tolist() == a._X.tolist() and b._X is not a._X
+
+
+def _open_loop_gain(params, phase_noise, seed=2, steps=8000):
+    """Humans respond to the avatar's relative phase with gain 0.25, 0.2 s late; the avatar sees
+    their phases with white noise ``phase_noise`` (rad) added. Returns (G, L) it estimates."""
+    rng = np.random.default_rng(seed)
+    ctrl = LeadSeekingController(params)
+    ctrl.reset(1)
+    dt, n, G, lag = 0.01, 5, 0.25, 20
+    hum, th_a, xs = np.zeros(n), 0.0, [0.0] * (lag + 1)
+    for _ in range(steps):
+        seen = wrap(hum + phase_noise * rng.standard_normal(n))
+        xs.append(float(wrap(th_a - np.angle(np.exp(1j * hum).mean()))))
+        omega = ctrl.step(np.r_[seen, th_a][None], np.r_[np.ones(n, bool), False], dt)[0]
+        th_a = float(wrap(th_a + omega * dt))
+        hum = wrap(hum + dt * (4.0 + G * xs[-1 - lag] + 0.3 * rng.standard_normal(n)))
+    return float(ctrl.response_gain[0]), float(ctrl.lag_s[0])
+
+
+def test_noise_floor_keeps_the_response_gain_honest_under_observation_noise():
+    """With an adaptive dither, observation noise inflates G (and so shrinks the dither and the
+    signal); the noise floor keeps G near the truth and the lag estimate less wrong."""
+    base = dict(gain=4.0, dither=0.15, dither_response=0.02, dither_period_s=1.5,
+                response_time_s=20.0, kappa=0.0)
+    g_plain, lag_plain = _open_loop_gain(LeadParams(**base), phase_noise=0.1)
+    g_floor, lag_floor = _open_loop_gain(LeadParams(**base, min_snr=2.0, dither_min=0.15), phase_noise=0.1)
+    assert g_plain > 1.3 * 0.25
+    assert g_floor == pytest.approx(0.25, rel=0.25)
+    assert lag_plain < 0.05 < lag_floor  # true lag 0.2 s: still short with the floor, not lost
