@@ -44,3 +44,14 @@ def test_shipped_lead_policy_matches_its_config_and_runs():
     ctrl.reset(2)
     omega = ctrl.step(np.tile(np.linspace(0, 1, 6), (2, 1)), np.array([True] * 5 + [False]), 0.01)
     assert omega.shape == (2,) and np.all(np.isfinite(omega))
+
+
+def test_network_variant_of_the_lead_policy_differs_only_by_its_safeguards():
+    base, net = load_policy("ca_lead.pt"), load_policy("ca_lead_net.pt")
+    assert net.kind == base.kind == "ca_lead_v1"
+    changed = net.metadata["derived_from"]["changed"]
+    assert set(changed) == {"dither_min", "min_snr"} and changed["min_snr"] > 0
+    assert net.metadata["lead_params"] == dict(base.metadata["lead_params"], **changed)
+    assert net.metadata["training_config"] == base.metadata["training_config"]
+    x = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
+    np.testing.assert_array_equal(net.q_values(x), base.q_values(x))  # the same scripted law
