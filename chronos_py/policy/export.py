@@ -72,27 +72,16 @@ def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[flo
     if kind == KIND_LEAD:
         if lead_params is None:
             raise ValueError("a ca_lead_v1 policy needs lead_params")
-        return {
-            "metadata_version": METADATA_VERSION,
-            "name": name,
-            "kind": kind,
-            "input_contract": contract,
-            "lead_params": lead_params,
-            "dt": float(dt),
-            "omega_bounds": [float(omega_bounds[0]), float(omega_bounds[1])],
-            "coupling_normalization": normalization,
-            "seed": int(seed),
-            "git_commit": commit or git_commit(),
-            "training_config": training_config,
-            "training_summary": training_summary or {},
-            "evaluation": evaluation,
-        }
+        # a lead policy has no discrete actions; its lead_params take their place
+        specific = {"lead_params": lead_params}
+    else:
+        specific = {"actions": [float(a) for a in ACTIONS]}
     return {
         "metadata_version": METADATA_VERSION,
         "name": name,
         "kind": kind,
         "input_contract": contract,
-        "actions": [float(a) for a in ACTIONS],
+        **specific,
         "dt": float(dt),
         "omega_bounds": [float(omega_bounds[0]), float(omega_bounds[1])],
         "coupling_normalization": normalization,
