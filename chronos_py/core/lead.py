@@ -43,6 +43,7 @@ import numpy as np
 
 from .angles import wrap
 from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
+from .fields import reject_unknown_fields
 
 #: the noise floor of the lag estimate is measured at this multiple of the dither frequency
 #: (not a harmonic of it, close enough for the velocity noise to be about as strong)
@@ -75,10 +76,7 @@ class LeadParams:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LeadParams":
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown LeadParams field(s): {', '.join(sorted(unknown))}")
+        reject_unknown_fields(cls, d, "LeadParams")
         return cls(**{k: (np.asarray(v, float) if np.ndim(v) else float(v)) for k, v in d.items()})
 
     def validate(self) -> "LeadParams":

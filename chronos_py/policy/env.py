@@ -32,7 +32,7 @@ code), theta_a(0) drawn like the humans', the avatar sees and is seen by everybo
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -40,6 +40,7 @@ import numpy as np
 from chronos_py.core import graphs
 from chronos_py.core.angles import wrap
 from chronos_py.core.avatars import ACTIONS, apply_action, ca_observation
+from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.kuramoto import NORMALIZATIONS, coupling_matrix, coupling_term
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
 
@@ -145,10 +146,7 @@ class EnvConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "EnvConfig":
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown env config field(s) {', '.join(bad)} (known: {', '.join(sorted(known))})")
+        reject_unknown_fields(cls, d, "env config")
         return cls(**d)
 
 

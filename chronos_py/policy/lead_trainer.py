@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field, fields
 import numpy as np
 
 from chronos_py.core import graphs
+from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 from chronos_py.core.simulation import simulate_group
 
@@ -83,10 +84,7 @@ class LeadTrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "LeadTrainConfig":
-        names = {f.name for f in fields(cls)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown LeadTrainConfig field(s): {', '.join(sorted(unknown))}")
+        reject_unknown_fields(cls, d, "LeadTrainConfig")
         cfg = cls(**d)
         if cfg.algorithm != "cem_lead":
             raise ValueError(f"algorithm must be 'cem_lead', got {cfg.algorithm!r}")

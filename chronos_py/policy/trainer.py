@@ -30,6 +30,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from chronos_py.core.fields import reject_unknown_fields
+
 from .env import EnvConfig, VecAvatarEnv
 from .network import QNetwork
 
@@ -80,11 +82,7 @@ class TrainConfig:
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
-        known = {f.name for f in fields(cls)}
-        bad = sorted(set(d) - known)
-        if bad:
-            raise ValueError(f"unknown training config field(s) {', '.join(bad)} "
-                             f"(known: {', '.join(sorted(known))})")
+        reject_unknown_fields(cls, d, "training config")
         return cls(**d)
 
 
