@@ -43,7 +43,8 @@ def test_views_presence_latency_questionnaire(port, tmp_path):
                                                   trial_index=0, avatar=AvatarSpec(kind="naive")))
             coord.set_state("trial", 0, coord.now_ns() + 10**10)
             t_trial = time.monotonic_ns()
-            run_clients(clients, 1.5, x_of)
+            # the samples actually sent (a loaded machine may stall the loop and send fewer in 1.5 s)
+            n_sent = run_clients(clients, 1.5, x_of)
             # ---- views: ring neighbours + the avatar, anonymous slots, nothing else
             for c in clients:
                 trial_views = [v for t, v in c.views if t > t_trial + 200_000_000 and v.state == "trial"]
@@ -61,7 +62,7 @@ def test_views_presence_latency_questionnaire(port, tmp_path):
                     ident = ids[b.slot - 1]
                     if ident != "avatar":
                         j = int(ident[1:])
-                        ts = np.arange(0, 1.6, 0.025)
+                        ts = np.arange(n_sent) * 0.025
                         assert np.min(np.abs(np.array([x_of(j, t) for t in ts[-12:]]) - b.x)) < 1e-9
                 ticks = [v.tick for _, v in c.views]
                 assert len(set(ticks)) == len(ticks)  # one view per tick
