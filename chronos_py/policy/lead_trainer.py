@@ -32,9 +32,10 @@ import numpy as np
 from chronos_py.core import graphs
 from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.lead import LeadParams, LeadSeekingController
+from chronos_py.core.observation import EstimatedObservation
 from chronos_py.core.simulation import simulate_group
 
-# searched parameters: name -> (scale, low, high); "log" searches log(value)
+# searchable parameters: name -> (scale, low, high); "log" searches log(value)
 SEARCH_SPACE: dict[str, tuple[str, float, float]] = {
     "gain": ("log", 1.0, 12.0),
     "dither": ("log", 0.03, 0.4),
@@ -44,7 +45,14 @@ SEARCH_SPACE: dict[str, tuple[str, float, float]] = {
     "kappa": ("lin", 0.0, 2.5),
     "coupling_scale": ("log", 0.05, 5.0),
     "lead_time_s": ("log", 1.0, 30.0),
+    # the estimate's safeguards (useful when the avatar sees estimated, noisy phases)
+    "dither_min": ("lin", 0.0, 0.3),
+    "min_snr": ("lin", 0.0, 6.0),
 }
+#: what is searched unless a config says otherwise (the order fixes the search's random stream)
+DEFAULT_SEARCH = ("gain", "dither", "dither_response", "dither_period_s", "response_time_s", "kappa",
+                  "coupling_scale", "lead_time_s")
+OBSERVATIONS = ("true", "estimated")
 
 
 @dataclass
@@ -78,6 +86,12 @@ class LeadTrainConfig:
                                                  "naive_pole_rate": 30.0})
     eval_seconds: float = 300.0
     eval_jitter_std: float = 0.3
+    search: list = field(default_factory=lambda: list(DEFAULT_SEARCH))  # names from SEARCH_SPACE
+    # "true": the avatar sees the humans' phases; "estimated": what the server gives it - Algorithm 1
+    # on 40 Hz positions A± cos(theta) + noise (chronos_py.core.observation), extrapolated in a tick
+    observation: str = "true"
+    amplitude: list = field(default_factory=lambda: [2.5, 3.5])          # half-cycle amplitudes (screen units)
+    motor_noise_std: list = field(default_factory=lambda: [0.0, 0.1])    # position noise std per group
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -88,13 +102,19 @@ class LeadTrainConfig:
         cfg = cls(**d)
         if cfg.algorithm != "cem_lead":
             raise ValueError(f"algorithm must be 'cem_lead', got {cfg.algorithm!r}")
-        for key in ("coupling", "omega_center", "omega_spread", "jitter_std", "delay_seconds"):
+        for key in ("coupling", "omega_center", "omega_spread", "jitter_std", "delay_seconds",
+                    "amplitude", "motor_noise_std"):
             v = getattr(cfg, key)
             if not (isinstance(v, list) and len(v) == 2 and v[0] <= v[1]):
                 raise ValueError(f"{key} must be [low, high] with low <= high, got {v!r}")
         bad = set(cfg.init_mean) - {f.name for f in fields(LeadParams)}
         if bad:
             raise ValueError(f"init_mean has unknown LeadParams field(s): {', '.join(sorted(bad))}")
+        unknown = [k for k in cfg.search if k not in SEARCH_SPACE]
+        if unknown or not cfg.search or len(set(cfg.search)) != len(cfg.search):
+            raise ValueError(f"search must be distinct names from {', '.join(SEARCH_SPACE)}; got {cfg.search!r}")
+        if cfg.observation not in OBSERVATIONS:
+            raise ValueError(f"observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
         if cfg.population < 2 or not 0 < cfg.elite_fraction <= 1:
             raise ValueError("population must be >= 2 and elite_fraction in (0, 1]")
         return cfg
@@ -124,6 +144,9 @@ class TrainingGroups:
     jitter: np.ndarray
     delay_steps: np.ndarray
     theta0: np.ndarray
+    amp_pos: np.ndarray | None = None     # (G, n) with observation "estimated"
+    amp_neg: np.ndarray | None = None
+    motor_noise: np.ndarray | None = None  # (G,)
 
 
 def draw_groups(cfg: LeadTrainConfig, n: int, count: int, rng: np.random.Generator) -> TrainingGroups:
@@ -144,7 +167,12 @@ def draw_groups(cfg: LeadTrainConfig, n: int, count: int, rng: np.random.Generat
                    + rng.uniform(-cfg.delay_spread_s, cfg.delay_spread_s, size=(count, n)))
     delay = np.round(np.maximum(delay_s, 0.0) / cfg.dt).astype(np.int64)
     theta0 = rng.uniform(-np.pi, np.pi, size=(count, n + 1))
-    return TrainingGroups(K, means, jitter, delay, theta0)
+    groups = TrainingGroups(K, means, jitter, delay, theta0)
+    if cfg.observation == "estimated":  # drawn last: the "true" configs keep their random stream
+        groups.amp_pos = rng.uniform(*cfg.amplitude, size=(count, n))
+        groups.amp_neg = rng.uniform(*cfg.amplitude, size=(count, n))
+        groups.motor_noise = rng.uniform(*cfg.motor_noise_std, size=count)
+    return groups
 
 
 class _Frequencies:
@@ -171,6 +199,9 @@ def evaluate_candidates(cfg: LeadTrainConfig, candidates: list[dict], groups: Tr
         arrays[f.name] = np.repeat(np.asarray(vals, float), G)
     ctrl = LeadSeekingController(LeadParams(**arrays))
     group_of_row = np.tile(np.arange(G), P)
+    if groups.amp_pos is not None:  # the avatar sees Algorithm 1's estimates, as on the server
+        ctrl = EstimatedObservation(ctrl, groups.amp_pos, groups.amp_neg, groups.motor_noise,
+                                    np.random.default_rng([noise_seed, 1]), group_of_row=group_of_row)
     K = groups.K[group_of_row]
     freq = _Frequencies(groups.means, groups.jitter, group_of_row, np.random.default_rng(noise_seed))
     n_steps = int(round(cfg.episode_seconds / cfg.dt))
@@ -188,10 +219,10 @@ class LeadTrainResult:
 
 
 def train_lead(cfg: LeadTrainConfig, progress: bool = True, log=print) -> LeadTrainResult:
-    """Cross-entropy search over :data:`SEARCH_SPACE`; returns the final mean as the policy."""
+    """Cross-entropy search over ``cfg.search`` (names of :data:`SEARCH_SPACE`); returns the final mean as the policy."""
     t0 = time.perf_counter()
     root = np.random.default_rng(cfg.seed)
-    names = list(SEARCH_SPACE)
+    names = list(cfg.search)
     base = {**asdict(LeadParams()), **cfg.init_mean}
     mean = np.array([float(_to_unit(k, np.asarray(base[k], float))) for k in names])
     std = np.full(len(names), float(cfg.init_std))

@@ -86,6 +86,33 @@ def test_trainer_config_errors_name_the_field():
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "generatons": 3})
     with pytest.raises(ValueError, match="coupling"):
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "coupling": [2.0, 1.0]})
+    with pytest.raises(ValueError, match="search must be distinct names"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "search": ["gain", "gian"]})
+    with pytest.raises(ValueError, match="observation must be one of"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "observation": "noisy"})
+    with pytest.raises(ValueError, match="motor_noise_std"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "motor_noise_std": [0.1]})
+
+
+def test_estimated_observation_training_searches_the_safeguards_and_repeats():
+    """observation: estimated puts Algorithm 1 between the humans and the avatar (and the naive
+    baseline); the safeguards named in ``search`` are searched; the run is deterministic; a
+    "true"-observation config draws exactly the groups it drew before the option existed."""
+    from chronos_py.policy.lead_trainer import draw_groups
+
+    cfg = {**TINY, "observation": "estimated", "search": ["gain", "kappa", "dither_min", "min_snr"],
+           "init_mean": {"dither_min": 0.1, "min_snr": 2.0}}
+    a = train_lead(LeadTrainConfig(**cfg), progress=False)
+    b = train_lead(LeadTrainConfig(**cfg), progress=False)
+    assert a.params == b.params
+    assert set(a.history[-1]["mean"]) == {"gain", "kappa", "dither_min", "min_snr"}
+    assert (a.params.dither_min, a.params.min_snr) != (0.1, 2.0)  # moved from the initial mean
+    assert a.params.dither == LeadParams().dither  # not searched: the default
+    g_true = draw_groups(LeadTrainConfig(), 5, 4, np.random.default_rng(3))
+    g_est = draw_groups(LeadTrainConfig(observation="estimated"), 5, 4, np.random.default_rng(3))
+    assert g_true.amp_pos is None and g_est.amp_pos.shape == (4, 5) and g_est.motor_noise.shape == (4,)
+    np.testing.assert_array_equal(g_true.K, g_est.K)
+    np.testing.assert_array_equal(g_true.theta0, g_est.theta0)
 
 
 @pytest.mark.slow
