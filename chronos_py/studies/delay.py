@@ -7,7 +7,9 @@ omega_i(k) ~ N(mean_i, sigma^2), theta(0) = pi/2, T = 300 s, 5 repetitions) with
 perceiving the others and the avatar tau seconds late (tau in {0, 0.1, 0.2, 0.3} s) while the
 avatar sees current phases. Conditions: no avatar, every CA (the ``--policy``, each shipped policy,
 the reference weights when given), the naive avatar and the best fixed frequency (a sweep, chosen
-afterwards). Per group, one batch holds every avatar condition at every tau (and one the
+afterwards). ``--observation estimated``: the CA and naive avatars see the humans' phases as the
+server gives them (Algorithm 1 on 40 Hz positions with motor noise, extrapolated inside a tick;
+``chronos_py.core.observation``) instead of the true ones. Per group, one batch holds every avatar condition at every tau (and one the
 no-avatar runs); repetition r sees the same noise everywhere (common random numbers).
 """
 
@@ -21,7 +23,8 @@ from chronos_py.profiles import LITERATURE_GROUPS, load_profile
 
 from . import common
 from .common import fmt_pct, md_table, pct
-from .runner import best_fixed, ca_conditions, fixed_condition, mean_std, run_group_delays
+from .runner import (EstimatedObservationSpec, best_fixed, ca_conditions, fixed_condition, mean_std,
+                     run_group_delays)
 
 NAME = "delay"
 # Issue 10's numbers (authors' CA, group 1, sigma = 0.3, T = 300 s): a yardstick.
@@ -41,19 +44,27 @@ def add_parser(sub) -> None:
     p = sub.add_parser(NAME, help="issue 10: literature groups x reaction delay tau, every avatar")
     common.add_common_arguments(p)
     p.add_argument("--jitter-std", type=float, default=None, help="per-step frequency std (rad/s)")
+    p.add_argument("--observation", choices=("true", "estimated"), default="true",
+                   help="what the avatars see: the humans' true phases, or what the server gives them "
+                        "(Algorithm 1 on 40 Hz positions with motor noise; default %(default)s)")
+    p.add_argument("--motor-noise", type=float, default=0.05,
+                   help="with --observation estimated: position noise std (screen units; default %(default)s)")
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     avatars = common.resolve_avatars(args)
+    obs = (EstimatedObservationSpec(motor_noise_std=args.motor_noise)
+           if args.observation == "estimated" else None)
     out = run_study(args.out, avatars, quick=args.quick, seed=args.seed,
-                    jitter_std=args.jitter_std, progress=not args.no_progress)
+                    jitter_std=args.jitter_std, progress=not args.no_progress, observation=obs)
     print((out.out / "summary.md").read_text())
     return 0
 
 
 def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progress=True,
-              groups=LITERATURE_GROUPS) -> common.StudyOutput:
+              groups=LITERATURE_GROUPS, observation: EstimatedObservationSpec | None = None
+              ) -> common.StudyOutput:
     t0 = time.perf_counter()
     out = common.out_dir(out)
     sz = sizes(quick)
@@ -65,7 +76,7 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
         conds = ca_conditions(avatars) + ca_conditions([common.naive_avatar()]) + [
             fixed_condition(sz["omegas"])]
         runs = run_group_delays(prof, conds, sz["reps"], sz["T"], seed + 1000 * gi, sz["taus"],
-                                jitter_std=jitter_std, desc=g, progress=progress)
+                                jitter_std=jitter_std, desc=g, progress=progress, observation=observation)
         for tau, run in runs.items():
             res = {"none": dict(zip(("mean", "std"), mean_std(run.baseline.r_net)))}
             for lab in labels:
@@ -82,9 +93,13 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
     common.write_csv(out / "delay.csv", rows)
     settings = {"T (s)": sz["T"], "repetitions": sz["reps"], "dt (s)": common.DT,
                 "tau (s)": list(sz["taus"]), "sigma (rad/s)": "profile (0.3)" if jitter_std is None else jitter_std,
-                "delay": "every human perceives others and the avatar tau late; the avatar sees current phases",
+                "delay": "every human perceives others and the avatar tau late; the avatar sees current phases"
+                         + ("" if observation is None else " (as estimated, below)"),
                 "fixed sweep (rad/s)": f"{sz['omegas'][0]:.1f} .. {sz['omegas'][-1]:.1f}, {len(sz['omegas'])} values",
-                "seed": seed, "quick": quick}
+                "seed": seed, "quick": quick,
+                "avatars observe": "true phases" if observation is None else (
+                    f"Algorithm 1 estimates at 40 Hz, motor noise {observation.motor_noise_std} "
+                    f"(amplitudes + {list(observation.amp_pos)}, - {list(observation.amp_neg)})")}
     common.write_json(out / "delay.json", {"settings": settings,
                                             "avatars": {a.label: a.source for a in avatars},
                                             "results": {g: {str(t): v for t, v in r.items()} for g, r in results.items()},

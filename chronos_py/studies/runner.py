@@ -185,14 +185,41 @@ def isfinite(x) -> bool:
     return x is not None and math.isfinite(x)
 
 
+@dataclass(frozen=True)
+class EstimatedObservationSpec:
+    """The avatars see Algorithm 1's 40 Hz estimates from positions A± cos(theta) + noise.
+
+    ``amp_pos``/``amp_neg``: one value per human (screen units; repeated cyclically if shorter);
+    ``motor_noise_std``: position noise std (screen units). Defaults: ``synthetic_delayed.yaml``."""
+
+    amp_pos: tuple = (3.2, 2.7, 3.5, 2.9, 3.0)
+    amp_neg: tuple = (2.8, 3.0, 3.1, 2.6, 3.3)
+    motor_noise_std: float = 0.05
+
+    def wrap(self, ctrl, n: int, rep_of_row: np.ndarray, reps: int, seed: int):
+        from chronos_py.core.observation import EstimatedObservation
+
+        ap = np.resize(np.asarray(self.amp_pos, float), n)
+        an = np.resize(np.asarray(self.amp_neg, float), n)
+        return EstimatedObservation(ctrl, np.tile(ap, (reps, 1)), np.tile(an, (reps, 1)),
+                                    np.full(reps, float(self.motor_noise_std)),
+                                    np.random.default_rng([seed, 5]), group_of_row=rep_of_row)
+
+
 def run_group_delays(profile: Profile, conditions: list[Condition], reps: int, T: float, seed: int,
                      taus, jitter_std: float | None = None, dt: float = DT, desc: str = "",
-                     progress: bool = True) -> dict[float, GroupRun]:
+                     progress: bool = True, observation: "EstimatedObservationSpec | None" = None
+                     ) -> dict[float, GroupRun]:
     """:func:`run_group` for every reaction delay in ``taus`` (s) at once: one batch without avatar
     and one with every condition, each row with its own delay (the same human delay for everyone
     in a row). Rows of one condition stay together, so each policy runs once per step on all its
     rows. Repetition r sees the same noise in every condition and at every delay, so the results
-    equal separate :func:`run_group` calls with ``delay_s = tau``."""
+    equal separate :func:`run_group` calls with ``delay_s = tau``.
+
+    ``observation``: None, the avatars see the humans' true phases; else every observing avatar
+    (CA, naive; not the fixed-frequency sweep) sees them as the server would give them
+    (:class:`chronos_py.core.observation.EstimatedObservation`), repetition r with the same motor
+    noise in every condition."""
     taus = [float(t) for t in taus]
     L = len(taus)
     n_steps = int(round(T / dt))
@@ -228,6 +255,8 @@ def run_group_delays(profile: Profile, conditions: list[Condition], reps: int, T
             ctrl = RowFixedController(np.tile(np.repeat(cond.omegas, reps), L))
         else:
             ctrl = cond.avatar.make()
+            if observation is not None:
+                ctrl = observation.wrap(ctrl, n, np.tile(np.arange(reps), L * cond.n_variants), reps, seed)
         parts.append((ctrl, rows))
         reps_idx.append(np.tile(np.arange(reps), L * cond.n_variants))
         delay_rows.append(np.repeat(tau_steps, cond.n_variants * reps))

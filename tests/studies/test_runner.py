@@ -93,3 +93,25 @@ def test_all_delays_in_one_batch_equal_separate_runs():
         for lab in ("ca", "fixed"):
             np.testing.assert_allclose(runs[tau].conditions[lab].r_net, one.conditions[lab].r_net, atol=1e-6)
     assert not np.allclose(runs[0.0].baseline.r_net, runs[0.2].baseline.r_net)
+
+
+def test_estimated_observation_changes_what_avatars_see_not_the_fixed_sweep():
+    """--observation estimated: the naive and CA avatars see Algorithm 1's estimates (their result
+    changes), two identical avatars see the same noise (common random numbers), and the fixed
+    frequencies, which observe nothing, are unchanged."""
+    from chronos_py.studies.common import naive_avatar
+    from chronos_py.studies.runner import EstimatedObservationSpec, run_group_delays
+
+    prof = load_profile("alderisio2017_group1")
+
+    def mk():
+        return (ca_conditions([naive_avatar(), Avatar("naive2", naive_avatar().make, kind="naive")])
+                + [fixed_condition([4.0])])
+
+    true = run_group_delays(prof, mk(), 2, 4.0, 9, [0.2], progress=False)
+    est = run_group_delays(prof, mk(), 2, 4.0, 9, [0.2], progress=False,
+                           observation=EstimatedObservationSpec(motor_noise_std=0.05))
+    t, e = true[0.2].conditions, est[0.2].conditions
+    np.testing.assert_array_equal(t["fixed"].r_net, e["fixed"].r_net)
+    assert not np.allclose(t["naive"].r_net, e["naive"].r_net)
+    np.testing.assert_array_equal(e["naive"].r_net, e["naive2"].r_net)
