@@ -118,16 +118,20 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
                 for lab in labels] + [f"{res['best fixed']['mean']:.3f} ({res['best fixed']['omega']:.1f})"])
         md += [md_table(hdr, body), ""]
     g1 = results.get("alderisio2017_group1", {})
+    # the issue's "paper CA" is the authors' network; our paper-faithful retraining stands in
+    paper = next((lab for lab in ("authors' weights", "ca_dqn_paper") if lab in labels), None)
     if g1:
         md += ["## Against issue 10's numbers (group 1)", ""]
         body = []
-        if 0.0 in g1:
-            ours = pct(g1[0.0][labels[0]]["mean"], g1[0.0]["none"]["mean"])
-            body.append(["τ = 0: paper CA % over none", "+66 %", f"{labels[0]}: {fmt_pct(ours)}", "—"])
+        if 0.0 in g1 and paper:
+            ours = pct(g1[0.0][paper]["mean"], g1[0.0]["none"]["mean"])
+            body.append(["τ = 0: paper CA % over none", "+66 %", f"{paper}: {fmt_pct(ours)}", "—"])
         if 0.2 in g1:
             y = ISSUE_GROUP1[0.2]
             r2 = g1[0.2]
-            for lab, key in (("none", "none"), (labels[0], "paper CA"), ("naive", "naive"), ("best fixed", "best fixed")):
+            rows_ = [("none", "none")] + ([(paper, "paper CA")] if paper else []) + [
+                ("naive", "naive"), ("best fixed", "best fixed")]
+            for lab, key in rows_:
                 body.append([f"τ = 0.2: ⟨r_net⟩ {lab}", f"{y[key]:.3f}", f"{r2[lab]['mean']:.3f}",
                              f"{r2[lab]['mean'] - y[key]:+.3f}"])
             body.append(["τ = 0.2: best fixed ω", f"{y['best fixed omega']:.1f}",
