@@ -17,8 +17,8 @@ the metadata (``input_contract.history_length``, ``input_contract.history_stride
 ``ca_lead_v1`` (delay-compensating, issue 10; :mod:`chronos_py.core.lead`): input (B, 4) =
 [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s, the naive avatar's estimate of the observed humans'
 frequency), delta (rad, the lead the avatar wants on the group, dither included)]; output (B, 1) =
-omega_a (rad/s, before the omega bounds). The lead is adapted online by extremum seeking on the
-observed humans' coherence with the parameters in the metadata field ``lead_params``
+omega_a (rad/s, before the omega bounds). The lead follows the loop lag the avatar measures from
+the humans' response to a small phase dither, with the parameters in the metadata field ``lead_params``
 (:class:`chronos_py.core.lead.LeadParams`); the module holds the tracking law
 omega_a = omega_hat + gain * wrap(delta - arg q_a) with the same ``gain``. No ``actions``.
 """
@@ -45,7 +45,7 @@ INPUT_CONTRACTS: dict[str, str] = {
     KIND_HISTORY: "float32 (B, 3*H) = [xi(k), xi(k-s), ..., xi(k-(H-1)s)], each xi as ca_dqn_v1, "
                   "missing history repeats the oldest available; output (B, 11) Q-values",
     KIND_LEAD: "float32 (B, 4) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad)]; "
-               "output (B, 1) omega_a (rad/s); lead adapted by extremum seeking (lead_params)",
+               "output (B, 1) omega_a (rad/s); lead from the measured loop lag (lead_params)",
 }
 
 
