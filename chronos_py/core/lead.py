@@ -70,6 +70,8 @@ class LeadParams:
     lead_min: float = 0.0          # rad
     lead_max: float = 1.6          # rad
     naive_pole_rate: float = 30.0  # 1/s: the naive frequency filter (DESIGN §1.5)
+    hold_implausible: float = 0.0  # 1: a response phase that is no lag (w_d L outside [0, pi)) keeps
+    #                                the previous L; 0: it reads as L = 0 (the first policies' law)
 
     def to_dict(self) -> dict:
         return {k: (np.asarray(v).tolist() if np.ndim(v) else float(v)) for k, v in asdict(self).items()}
@@ -85,7 +87,7 @@ class LeadParams:
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"LeadParams.{f.name} must be finite, got {v}")
         for name in ("gain", "dither", "dither_min", "min_snr", "kappa", "warmup_s", "max_lag_s",
-                     "naive_pole_rate"):
+                     "naive_pole_rate", "hold_implausible"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(f"LeadParams.{name} must be >= 0")
         for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale",
@@ -206,7 +208,10 @@ class LeadSeekingController:
         H = self._V / np.where(live, self._X, 1.0)
         # the response lags the dither by w_d L in [0, pi): a phase beyond that is not a lag
         lag_phase = np.mod(-np.angle(H), 2.0 * np.pi)
-        lag = np.where(lag_phase < np.pi, lag_phase / self._wd, 0.0)
+        plausible = lag_phase < np.pi
+        lag = np.where(plausible, lag_phase / self._wd, 0.0)
+        if np.any(p["hold_implausible"] > 0):  # noise, not a lag: keep the estimate (and G, lead)
+            live = live & (plausible | (p["hold_implausible"] <= 0))
         self.lag_s = np.where(live, np.clip(lag, 0.0, p["max_lag_s"]), self.lag_s)
         gain = np.where(floor, np.sqrt(np.maximum(v2 - n2, 0.0)) / np.maximum(np.abs(self._X), 1e-9),
                         np.abs(H))
