@@ -155,3 +155,37 @@ def test_noise_floor_keeps_the_response_gain_honest_under_observation_noise():
     assert g_plain > 1.3 * 0.25
     assert g_floor == pytest.approx(0.25, rel=0.25)
     assert lag_plain < 0.05 < lag_floor  # true lag 0.2 s: still short with the floor, not lost
+
+
+def _lag_trace(params, phase_noise, seed=4, steps=9000):
+    """As _open_loop_gain (true lag 0.2 s), returning the lag estimate at every step after 30 s."""
+    rng = np.random.default_rng(seed)
+    ctrl = LeadSeekingController(params)
+    ctrl.reset(1)
+    dt, n, G, lag = 0.01, 5, 0.25, 20
+    hum, th_a, xs, out = np.zeros(n), 0.0, [0.0] * (lag + 1), []
+    for k in range(steps):
+        seen = wrap(hum + phase_noise * rng.standard_normal(n))
+        xs.append(float(wrap(th_a - np.angle(np.exp(1j * hum).mean()))))
+        omega = ctrl.step(np.r_[seen, th_a][None], np.r_[np.ones(n, bool), False], dt)[0]
+        th_a = float(wrap(th_a + omega * dt))
+        hum = wrap(hum + dt * (4.0 + G * xs[-1 - lag] + 0.3 * rng.standard_normal(n)))
+        if k * dt >= 30.0:
+            out.append(float(ctrl.lag_s[0]))
+    return np.array(out)
+
+
+def test_hold_implausible_keeps_the_lag_when_noise_gives_no_lag():
+    """Under observation noise the demodulated response phase sometimes lands where no lag can put
+    it. Read as L = 0 (the first policies' law) the estimate keeps dropping to 0 and pulls the lead
+    down with it; held, it never does. With little noise both read the same lag."""
+    base = dict(gain=4.0, dither=0.15, dither_response=0.02, dither_period_s=1.5,
+                response_time_s=10.0, kappa=0.0, min_snr=1.0, dither_min=0.15)
+    zero = _lag_trace(LeadParams(**base), phase_noise=0.2)
+    hold = _lag_trace(LeadParams(**base, hold_implausible=1.0), phase_noise=0.2)
+    assert (zero == 0).mean() > 0.1 and (hold == 0).mean() == 0.0
+    assert 0.15 < np.median(hold) < 0.4  # true loop lag 0.2 s (noise biases it up)
+    quiet_zero = _lag_trace(LeadParams(**base), phase_noise=0.1)
+    quiet_hold = _lag_trace(LeadParams(**base, hold_implausible=1.0), phase_noise=0.1)
+    assert abs(np.median(quiet_zero) - np.median(quiet_hold)) < 0.01
+    assert np.median(quiet_hold) == pytest.approx(0.2, abs=0.06)
