@@ -52,6 +52,9 @@ CONDITIONS: tuple[str, ...] = ("P", "CA", "NA")
 #: (condition, baseline) pairs tested one-sided "condition > baseline"
 COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "CA"), ("NA", "P"))
 SOURCES: tuple[str, ...] = ("recorded", "hilbert")
+#: ``--policy auto`` tries these bundled policies first: the delay-robust avatar trained on the
+#: server's phase estimates (docs/policies.md)
+AUTO_PREFERRED: tuple[str, ...] = ("ca_lead_obs.pt",)
 #: bundled policies tried by ``--policy auto`` after any policy of the delay-robust kind
 AUTO_FALLBACK: tuple[str, ...] = ("ca_dqn.pt", "ca_dqn_paper.pt")
 
@@ -62,15 +65,19 @@ class SessionFailed(RuntimeError):
 
 # ---- inputs ----------------------------------------------------------------------------------
 def pick_policy(choice: str = "auto") -> tuple[Path, str]:
-    """The policy file to test and why. ``auto``: the first bundled policy (by name) of a
-    delay-robust kind, ``ca_lead_v1`` before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else
-    ``ca_dqn_paper.pt``."""
+    """The policy file to test and why. ``auto``: :data:`AUTO_PREFERRED` if bundled, else the
+    first bundled policy (by name) of a delay-robust kind, ``ca_lead_v1`` before
+    ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
     from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD
     from chronos_py.policy.runtime import load_policy
 
     if choice != "auto":
         return resources.find("policies", choice), "given"
     folder = resources.data_dir("policies")
+    for name in AUTO_PREFERRED:
+        if (folder / name).exists():
+            load_policy(folder / name)  # must load (metadata checked against the module)
+            return folder / name, f"auto: {name}, the delay-robust policy for the server"
     kinds = {}
     for pt in sorted(folder.glob("*.pt")):
         try:

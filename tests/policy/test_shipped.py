@@ -28,13 +28,14 @@ def test_shipped_policy_loads_and_matches_its_config(name, kind):
     assert omega.shape == (2,) and np.all(np.abs(omega) <= 0.5 + 1e-12)  # one step from 0
 
 
-def test_shipped_lead_policy_matches_its_config_and_runs():
+@pytest.mark.parametrize("name", ["ca_lead", "ca_lead_obs"])
+def test_shipped_lead_policy_matches_its_config_and_runs(name):
     from chronos_py.core.lead import LeadParams, LeadSeekingController
     from chronos_py.policy.lead_trainer import LeadTrainConfig
 
-    pol = load_policy("ca_lead.pt")
+    pol = load_policy(f"{name}.pt")
     assert pol.kind == "ca_lead_v1" and pol.dt == 0.01 and pol.output_dim == 1
-    cfg = LeadTrainConfig.from_dict(yaml.safe_load(resources.find("policies", "ca_lead.yaml").read_text()))
+    cfg = LeadTrainConfig.from_dict(yaml.safe_load(resources.find("policies", f"{name}.yaml").read_text()))
     assert LeadTrainConfig.from_dict(dict(pol.metadata["training_config"], name=cfg.name)) == cfg
     assert pol.metadata["seed"] == cfg.seed
     assert set(pol.metadata["evaluation"]["groups"]) == {"alderisio_g1", "alderisio_g2", "calabrese"}

@@ -88,3 +88,9 @@ def test_netdelay_quick_end_to_end(tmp_path):
         assert again["conditions"][c]["recorded_mean"] == pytest.approx(r["conditions"][c]["recorded_mean"])
     assert set(again["tests"]) == {"CA>P", "CA>NA", "NA>CA", "NA>P"}
     assert "| 0.2 |" in (out / "summary.md").read_text()
+
+
+def test_auto_picks_the_server_trained_delay_policy():
+    path, why = nd.pick_policy("auto")
+    assert path.name == "ca_lead_obs.pt" and why.startswith("auto")
+    assert nd.pick_policy("ca_dqn.pt")[0].name == "ca_dqn.pt"
