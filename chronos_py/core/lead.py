@@ -210,8 +210,7 @@ class LeadSeekingController:
         lag_phase = np.mod(-np.angle(H), 2.0 * np.pi)
         plausible = lag_phase < np.pi
         lag = np.where(plausible, lag_phase / self._wd, 0.0)
-        if np.any(p["hold_implausible"] > 0):  # noise, not a lag: keep the estimate (and G, lead)
-            live = live & (plausible | (p["hold_implausible"] <= 0))
+        live &= plausible | (p["hold_implausible"] <= 0)  # hold: noise, not a lag - keep L, G, lead
         self.lag_s = np.where(live, np.clip(lag, 0.0, p["max_lag_s"]), self.lag_s)
         gain = np.where(floor, np.sqrt(np.maximum(v2 - n2, 0.0)) / np.maximum(np.abs(self._X), 1e-9),
                         np.abs(H))

@@ -128,20 +128,29 @@ def test_continue_from_carries_the_estimate_across_resets():
     assert b._X.tolist() == a._X.tolist() and b._X is not a._X
 
 
-def _open_loop_gain(params, phase_noise, seed=2, steps=8000):
+def _open_loop(params, phase_noise, seed=2, steps=8000, trace_after_s=30.0):
     """Humans respond to the avatar's relative phase with gain 0.25, 0.2 s late; the avatar sees
-    their phases with white noise ``phase_noise`` (rad) added. Returns (G, L) it estimates."""
+    their phases with white noise ``phase_noise`` (rad) added. Returns the controller and its lag
+    estimate (s) at every step from ``trace_after_s`` on."""
     rng = np.random.default_rng(seed)
     ctrl = LeadSeekingController(params)
     ctrl.reset(1)
     dt, n, G, lag = 0.01, 5, 0.25, 20
-    hum, th_a, xs = np.zeros(n), 0.0, [0.0] * (lag + 1)
-    for _ in range(steps):
+    hum, th_a, xs, trace = np.zeros(n), 0.0, [0.0] * (lag + 1), []
+    for k in range(steps):
         seen = wrap(hum + phase_noise * rng.standard_normal(n))
         xs.append(float(wrap(th_a - np.angle(np.exp(1j * hum).mean()))))
         omega = ctrl.step(np.r_[seen, th_a][None], np.r_[np.ones(n, bool), False], dt)[0]
         th_a = float(wrap(th_a + omega * dt))
         hum = wrap(hum + dt * (4.0 + G * xs[-1 - lag] + 0.3 * rng.standard_normal(n)))
+        if k * dt >= trace_after_s:
+            trace.append(float(ctrl.lag_s[0]))
+    return ctrl, np.array(trace)
+
+
+def _open_loop_gain(params, phase_noise):
+    """(G, L) the avatar estimates in :func:`_open_loop`."""
+    ctrl, _ = _open_loop(params, phase_noise)
     return float(ctrl.response_gain[0]), float(ctrl.lag_s[0])
 
 
@@ -157,22 +166,9 @@ def test_noise_floor_keeps_the_response_gain_honest_under_observation_noise():
     assert lag_plain < 0.05 < lag_floor  # true lag 0.2 s: still short with the floor, not lost
 
 
-def _lag_trace(params, phase_noise, seed=4, steps=9000):
-    """As _open_loop_gain (true lag 0.2 s), returning the lag estimate at every step after 30 s."""
-    rng = np.random.default_rng(seed)
-    ctrl = LeadSeekingController(params)
-    ctrl.reset(1)
-    dt, n, G, lag = 0.01, 5, 0.25, 20
-    hum, th_a, xs, out = np.zeros(n), 0.0, [0.0] * (lag + 1), []
-    for k in range(steps):
-        seen = wrap(hum + phase_noise * rng.standard_normal(n))
-        xs.append(float(wrap(th_a - np.angle(np.exp(1j * hum).mean()))))
-        omega = ctrl.step(np.r_[seen, th_a][None], np.r_[np.ones(n, bool), False], dt)[0]
-        th_a = float(wrap(th_a + omega * dt))
-        hum = wrap(hum + dt * (4.0 + G * xs[-1 - lag] + 0.3 * rng.standard_normal(n)))
-        if k * dt >= 30.0:
-            out.append(float(ctrl.lag_s[0]))
-    return np.array(out)
+def _lag_trace(params, phase_noise):
+    """The lag estimate of :func:`_open_loop` (true lag 0.2 s) at every step after 30 s."""
+    return _open_loop(params, phase_noise, seed=4, steps=9000)[1]
 
 
 def test_hold_implausible_keeps_the_lag_when_noise_gives_no_lag():
