@@ -30,7 +30,7 @@ class EstimatedObservation:
     """Controller wrapper (the core protocol: ``reset(B)``, ``step(theta, observed, dt)``, ``omega_a``).
 
     ``amp_pos``, ``amp_neg``: (G, n_h) half-cycle amplitudes per group and human; ``motor_noise``
-    (G,) or (G, n_h) position noise std; ``group_of_row`` (B,) which group each simulated row is
+    a scalar, (G,) or (G, n_h) position noise std; ``group_of_row`` (B,) which group each simulated row is
     (default: row b is group b); ``rng`` draws the motor noise (G, n_h) once per tick.
     """
 
@@ -40,8 +40,8 @@ class EstimatedObservation:
         self.inner = inner
         self.amp_pos = np.asarray(amp_pos, float)
         self.amp_neg = np.asarray(amp_neg, float)
-        self.noise = np.broadcast_to(np.asarray(motor_noise, float).reshape(len(self.amp_pos), -1),
-                                     self.amp_pos.shape)
+        m = np.asarray(motor_noise, float)
+        self.noise = np.broadcast_to(m[:, None] if m.ndim == 1 else m, self.amp_pos.shape)
         self.rng = rng
         self.rows = None if group_of_row is None else np.asarray(group_of_row, np.int64)
         self.tick_s = float(tick_s)
