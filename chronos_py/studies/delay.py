@@ -9,7 +9,8 @@ avatar sees current phases. Conditions: no avatar, every CA (the ``--policy``, e
 the reference weights when given), the naive avatar and the best fixed frequency (a sweep, chosen
 afterwards). ``--observation estimated``: the CA and naive avatars see the humans' phases as the
 server gives them (Algorithm 1 on 40 Hz positions with motor noise, extrapolated inside a tick;
-``chronos_py.core.observation``) instead of the true ones. Per group, one batch holds every avatar condition at every tau (and one the
+``chronos_py.core.observation``; the amplitudes of ``synthetic_delayed``'s humans) instead of the
+true ones. Per group, one batch holds every avatar condition at every tau (and one the
 no-avatar runs); repetition r sees the same noise everywhere (common random numbers).
 """
 
@@ -32,6 +33,8 @@ ISSUE_GROUP1 = {0.0: {"paper CA pct": 66.0},
                 0.2: {"paper CA": 0.458, "none": 0.431, "naive": 0.623, "best fixed": 0.732,
                       "best fixed omega": 5.0}}
 BAR_TAU, BAR_R_NET = 0.2, 0.70
+#: --observation estimated takes the hand amplitudes of the networked proof's synthetic humans
+OBSERVATION_PROFILE = "synthetic_delayed"
 
 
 def sizes(quick: bool) -> dict:
@@ -54,7 +57,7 @@ def add_parser(sub) -> None:
 
 def run(args) -> int:
     avatars = common.resolve_avatars(args)
-    obs = (EstimatedObservationSpec(motor_noise_std=args.motor_noise)
+    obs = (EstimatedObservationSpec.from_profile(OBSERVATION_PROFILE, args.motor_noise)
            if args.observation == "estimated" else None)
     out = run_study(args.out, avatars, quick=args.quick, seed=args.seed,
                     jitter_std=args.jitter_std, progress=not args.no_progress, observation=obs)

@@ -190,11 +190,22 @@ class EstimatedObservationSpec:
     """The avatars see Algorithm 1's 40 Hz estimates from positions A± cos(theta) + noise.
 
     ``amp_pos``/``amp_neg``: one value per human (screen units; repeated cyclically if shorter);
-    ``motor_noise_std``: position noise std (screen units). Defaults: ``synthetic_delayed.yaml``."""
+    ``motor_noise_std``: position noise std (screen units)."""
 
-    amp_pos: tuple = (3.2, 2.7, 3.5, 2.9, 3.0)
-    amp_neg: tuple = (2.8, 3.0, 3.1, 2.6, 3.3)
-    motor_noise_std: float = 0.05
+    amp_pos: tuple
+    amp_neg: tuple
+    motor_noise_std: float
+
+    @classmethod
+    def from_profile(cls, name: str, motor_noise_std: float | None = None) -> "EstimatedObservationSpec":
+        """The amplitudes (and, unless given, the largest motor noise) of a profile's ``humans``."""
+        from chronos_py.profiles import load_profile
+
+        humans = load_profile(name).humans
+        if not humans:
+            raise ValueError(f"profile {name!r} has no per-human traits (amplitudes)")
+        noise = max(h.motor_noise_std for h in humans) if motor_noise_std is None else motor_noise_std
+        return cls(tuple(h.amplitude_pos for h in humans), tuple(h.amplitude_neg for h in humans), float(noise))
 
     def wrap(self, ctrl, n: int, rep_of_row: np.ndarray, reps: int, seed: int):
         from chronos_py.core.observation import EstimatedObservation
@@ -255,10 +266,11 @@ def run_group_delays(profile: Profile, conditions: list[Condition], reps: int, T
             ctrl = RowFixedController(np.tile(np.repeat(cond.omegas, reps), L))
         else:
             ctrl = cond.avatar.make()
-            if observation is not None:
-                ctrl = observation.wrap(ctrl, n, np.tile(np.arange(reps), L * cond.n_variants), reps, seed)
+        rep_of_row = np.tile(np.arange(reps), L * cond.n_variants)
+        if observation is not None and cond.kind != "fixed":
+            ctrl = observation.wrap(ctrl, n, rep_of_row, reps, seed)
         parts.append((ctrl, rows))
-        reps_idx.append(np.tile(np.arange(reps), L * cond.n_variants))
+        reps_idx.append(rep_of_row)
         delay_rows.append(np.repeat(tau_steps, cond.n_variants * reps))
         spans.append(slice(start, start + rows))
         start += rows

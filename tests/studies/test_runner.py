@@ -110,7 +110,7 @@ def test_estimated_observation_changes_what_avatars_see_not_the_fixed_sweep():
 
     true = run_group_delays(prof, mk(), 2, 4.0, 9, [0.2], progress=False)
     est = run_group_delays(prof, mk(), 2, 4.0, 9, [0.2], progress=False,
-                           observation=EstimatedObservationSpec(motor_noise_std=0.05))
+                           observation=EstimatedObservationSpec.from_profile("synthetic_delayed"))
     t, e = true[0.2].conditions, est[0.2].conditions
     np.testing.assert_array_equal(t["fixed"].r_net, e["fixed"].r_net)
     assert not np.allclose(t["naive"].r_net, e["naive"].r_net)
