@@ -27,7 +27,8 @@ TICK_S = 0.025  # the server's tick (40 Hz)
 
 
 class EstimatedObservation:
-    """Controller wrapper (the core protocol: ``reset(B)``, ``step(theta, observed, dt)``, ``omega_a``).
+    """Controller wrapper (the core protocol: ``reset(B)``, ``step(theta, observed, dt)``, ``omega_a``);
+    the wrapped controller's own state (e.g. a lead controller's ``lead``) is on ``inner``.
 
     ``amp_pos``, ``amp_neg``: (G, n_h) half-cycle amplitudes per group and human; ``motor_noise``
     a scalar, (G,) or (G, n_h) position noise std; ``group_of_row`` (B,) which group each simulated row is
@@ -47,11 +48,6 @@ class EstimatedObservation:
         self.tick_s = float(tick_s)
         self.params = params
         self.omega_a = np.zeros(1)
-
-    def __getattr__(self, name):  # lead, lag_s, ...: the inner controller's state
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
 
     def reset(self, batch: int) -> None:
         self.inner.reset(batch)
