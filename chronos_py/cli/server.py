@@ -68,7 +68,12 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--tick-hz", type=float, default=40.0)
     t.add_argument("--realtime", action="store_true",
                    help="run the tick thread (and, below it, the hand-sample ingest thread) with "
-                        "SCHED_FIFO (Linux, root/CAP_SYS_NICE): less jitter")
+                        "SCHED_FIFO (Linux, root/CAP_SYS_NICE) and lower the GIL switch interval to "
+                        "0.25 ms: less jitter")
+    t.add_argument("--prepare-lead-ms", type=float, default=1.0,
+                   help="prepare each tick's views this long before its deadline (at least); the "
+                        "tick then re-formats only those with samples that arrived since (0: all "
+                        "at the deadline)")
     t.add_argument("--avatar-integration", choices=("policy", "tick"), default="policy",
                    help="policy: substeps at the policy's dt (default); tick: one step per tick")
     t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")
@@ -248,7 +253,7 @@ def main(argv: list[str] | None = None) -> int:
         sink, live = _live_sink(args, recorder)
         coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
                             tick_hz=args.tick_hz, avatar_integration=args.avatar_integration,
-                            realtime=args.realtime)
+                            realtime=args.realtime, prepare_lead_ms=args.prepare_lead_ms)
         if plan is None and args.avatar == "ca":
             coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
         elif plan is not None:

@@ -104,11 +104,20 @@ class AvatarHost:
             return c / self.n_humans
         return c
 
+    def shown(self, amp_pos: np.ndarray, amp_neg: np.ndarray, amp_mask: np.ndarray) -> AvatarStep:
+        """The avatar's current state and position (no step): ``substeps`` = 0. Amplitudes (n,),
+        ``amp_mask`` (n,) bool as in :meth:`step`."""
+        m = np.asarray(amp_mask, bool)
+        a_pos, a_neg = averaged_amplitudes(amp_pos, amp_neg, m if m.any() else None)
+        x = float(phase_to_position(self.theta, a_pos, a_neg, limit=X_LIMIT))
+        return AvatarStep(self.theta, self.omega, x, float(a_pos), float(a_neg), 0)
+
     def step(self, theta_h: np.ndarray, observed: np.ndarray, amp_pos: np.ndarray,
              amp_neg: np.ndarray, amp_mask: np.ndarray) -> AvatarStep:
-        """Advance one tick. ``theta_h`` (n,) estimated phases of the trial's participants, ``observed``
-        (n,) bool (those the avatar observes and that are live), amplitudes (n,), ``amp_mask`` (n,)
-        bool of participants whose amplitudes the avatar's position uses."""
+        """Advance one tick; the state returned is the avatar's at the next tick. ``theta_h`` (n,)
+        estimated phases of the trial's participants, ``observed`` (n,) bool (those the avatar
+        observes and that are live), amplitudes (n,), ``amp_mask`` (n,) bool of participants whose
+        amplitudes the avatar's position uses."""
         theta_h = np.asarray(theta_h, float)
         n = theta_h.shape[0]
         if self._prev_theta is None or self._prev_theta.shape != theta_h.shape:
@@ -130,10 +139,8 @@ class AvatarHost:
             coupling = gain * float(np.sin(th[obs] - self.theta).sum()) if obs.any() else 0.0
             self.theta = float(wrap(self.theta + self.step_dt * (omega + coupling)))
             self.omega = omega
-        m = np.asarray(amp_mask, bool)
-        a_pos, a_neg = averaged_amplitudes(amp_pos, amp_neg, m if m.any() else None)
-        x = float(phase_to_position(self.theta, a_pos, a_neg, limit=X_LIMIT))
-        out = AvatarStep(self.theta, self.omega, x, float(a_pos), float(a_neg), k)
+        out = self.shown(amp_pos, amp_neg, amp_mask)
+        out.substeps = k
         last_a = getattr(self.controller, "last_action", None)
         if last_a is not None and k:
             a = int(np.asarray(last_a)[0])

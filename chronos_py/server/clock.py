@@ -46,6 +46,28 @@ class TickPacer:
     def deadline(self, k: int) -> int:
         return self.t0 + k * self.period_ns
 
+    def upcoming(self) -> int:
+        """The deadline the next ``wait()`` will sleep until (missed ones skipped), ns."""
+        now = time.monotonic_ns()
+        d = self.deadline(self.k)
+        if now > d + self.period_ns:
+            d = self.deadline(self.k + int((now - d) // self.period_ns))
+        return d
+
+    def sleep_until(self, t_ns: int, stop_event=None) -> bool:
+        """Sleep until ``time.monotonic_ns() >= t_ns`` (the last ``spin_ns`` spun for precision);
+        True if ``stop_event`` was set meanwhile."""
+        while True:
+            rem = t_ns - time.monotonic_ns()
+            if rem <= 0:
+                return False
+            if rem > self.spin_ns:
+                if stop_event is not None:
+                    if stop_event.wait((rem - self.spin_ns) / 1e9):
+                        return True
+                else:
+                    time.sleep((rem - self.spin_ns) / 1e9)
+
     def wait(self, stop_event=None) -> tuple[int, int, int]:
         now = time.monotonic_ns()
         d = self.deadline(self.k)
@@ -54,18 +76,7 @@ class TickPacer:
             self.missed += int(behind)
             self.k += int(behind)
             d = self.deadline(self.k)
-        while True:
-            now = time.monotonic_ns()
-            rem = d - now
-            if rem <= 0:
-                break
-            if rem > self.spin_ns:
-                if stop_event is not None:
-                    if stop_event.wait((rem - self.spin_ns) / 1e9):
-                        break
-                else:
-                    time.sleep((rem - self.spin_ns) / 1e9)
-            # else: spin the last fraction of a millisecond for precision
+        self.sleep_until(d, stop_event)
         now = time.monotonic_ns()
         late = now - d
         self.lateness.append(late)

@@ -26,10 +26,18 @@ every Zenoh ``put`` releases the GIL, and a hand-sample validation grabbing it t
 tick tens of microseconds per view at 200 participants. Samples arriving meanwhile are stamped on
 receipt, then validated right after the window (they are for the next tick anyway).
 
-Per tick k: take the latest accepted sample of every participant; Algorithm 1 step with each
-participant's own Δt (from its client timestamps); the avatar's substeps; one :class:`View` per
-present participant: the balls its graph neighbours (and the avatar, when attached) show, in the
-trial's anonymous slot order (balls only in ``countdown`` and ``trial``).
+Per tick k, in this order: ``prepare_lead_ms`` (1 ms) before its deadline, the tick thread
+*prepares* it: installs a pending trial, handles presence / answers / pongs, and formats the
+balls of every present participant's :class:`View` (its graph neighbours and the avatar, when
+attached, in the trial's anonymous slot order; balls only in ``countdown`` and ``trial``) from
+the samples accepted so far and the avatar as it will be shown. At the deadline: take the
+samples accepted since the last tick, re-format only the views showing a participant whose
+sample arrived after the preparation (or whose liveness changed), put every view — this is all
+a sample waits for on the server — and then, after the views: Algorithm 1 with each
+participant's own Δt (from its client timestamps), the order parameters, the records, and the
+avatar's substeps to tick k+1 on tick k's estimates. The avatar's ball at tick k is therefore
+its state at t_k, integrated (forward Euler) from the estimates of tick k-1 — the timing of the
+simulator, where the avatar's step uses the phases at the start of the step.
 """
 
 from __future__ import annotations
@@ -38,10 +46,11 @@ import logging
 import math
 import os
 import queue
+import sys
 import threading
 import time
 from collections import Counter, deque
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from operator import itemgetter
 from typing import Callable
 
@@ -66,6 +75,7 @@ log = logging.getLogger("chronos.server")
 
 Sink = Callable[[str, object, int], None]
 BALL_STATES = ("countdown", "trial")
+REALTIME_SWITCH_INTERVAL_S = 0.00025  # the interpreter's GIL switch interval with realtime=True
 
 
 def _fmt(x: float) -> str:
@@ -85,20 +95,46 @@ def _getter(idx: list[int]) -> Callable[[list], tuple]:
     return itemgetter(*idx)
 
 
+def view_parts(pid: int, n_balls: int, instruction: str = "move") -> tuple[bytes, bytes, bytes]:
+    """``pid``'s View payload in parts: (prefix, %-template of the ``n_balls`` balls, suffix).
+
+    ``prefix + view_head(...) + balls % xs + suffix``, with the x values from :func:`_json_floats`,
+    is byte for byte ``View(...).model_dump_json()`` (tested).
+    """
+    balls = b",".join(b'{"slot":%d,"x":%%s}' % (k + 1) for k in range(n_balls))
+    return b'{"v":1,"participant":%d,' % pid, balls, b'],"instruction":"%s"}' % instruction.encode()
+
+
 def view_templates(pid: int, n_balls: int, instruction: str = "move") -> bytes:
-    """The %-template of ``pid``'s View payload: head (``%s``) then ``n_balls`` x values (``%s``).
+    """The %-template of ``pid``'s whole View payload: head (``%s``) then ``n_balls`` x values.
 
     ``template % ((head,) + xs)`` with ``head`` from :func:`view_head` and the x values from
     :func:`_json_floats` is byte for byte ``View(...).model_dump_json()`` (tested).
     """
-    balls = b",".join(b'{"slot":%d,"x":%%s}' % (k + 1) for k in range(n_balls))
-    return (b'{"v":1,"participant":%d,%%s' % pid) + balls + (b'],"instruction":"%s"}' % instruction.encode())
+    pre, balls, post = view_parts(pid, n_balls, instruction)
+    return pre + b"%s" + balls + post
 
 
 def view_head(tick: int, server_time_ns: int, state: str, trial_index: int | None) -> bytes:
     ti = b"null" if trial_index is None else b"%d" % int(trial_index)
     return b'"tick":%d,"server_time_ns":%d,"state":"%s","trial_index":%s,"balls":[' % (
         tick, server_time_ns, state.encode(), ti)
+
+
+@dataclass
+class _Prepared:
+    """The next tick's views as prepared before its deadline (see ``Coordinator._prepare``)."""
+
+    state: str
+    trial_index: int | None
+    routing: Routing | None
+    present: tuple[int, ...]
+    live: np.ndarray  # (n,) bool: rows shown, as of the preparation
+    xb: list | None  # x of every row (and the avatar last) as JSON bytes; None without balls
+    live_ext: np.ndarray | None
+    views: list  # per present viewer: [pid, publisher, prefix, balls, suffix]
+    shown: object  # the AvatarStep the views show, or None
+    row_of_view: dict
 
 
 class _SinkPump:
@@ -168,6 +204,11 @@ class Coordinator:
     input and the order parameters until it sends again. ``quiet_window``: see the module
     docstring. ``hand_queue``: capacity of the hand-sample FIFO channel (samples waiting for the
     ingest thread; when full, Zenoh holds the sending link's receive task until there is room).
+    ``prepare_lead_ms``: how long before each deadline the tick's views are prepared (at least;
+    more when preparing takes longer), 0 to build them at the deadline. ``tick_thread=False``:
+    no tick thread; drive it with :meth:`manual_prepare` / :meth:`manual_tick`. ``realtime``: the
+    tick thread runs SCHED_FIFO, and the interpreter's GIL switch interval is lowered to 0.25 ms
+    while the coordinator runs (restored on close).
     """
 
     def __init__(self, session: str = keys.DEFAULT_SESSION, zenoh_config=None, *, zenoh_session=None,
@@ -176,7 +217,8 @@ class Coordinator:
                  estimator: PhaseEstimatorParams = PhaseEstimatorParams(),
                  stale_after_s: float = 0.5, ping_interval_s: float = 0.5,
                  rate_limit_hz: float | None = None, record_views: bool = True,
-                 realtime: bool = False, quiet_window: bool = True, hand_queue: int = 65536):
+                 realtime: bool = False, quiet_window: bool = True, hand_queue: int = 65536,
+                 prepare_lead_ms: float = 1.0, tick_thread: bool = True):
         self.session_id = keys.check_session(session)
         self._zcfg = zenoh_config
         self._z = zenoh_session
@@ -193,6 +235,9 @@ class Coordinator:
         self.gate = InputGate(roster=set(roster) if roster else None,
                               rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
         self.quiet_window = bool(quiet_window)
+        self.prepare_lead_ns = int(prepare_lead_ms * 1e6)
+        self.tick_thread = bool(tick_thread)
+        self._old_switch: float | None = None
         self.hand_queue = int(hand_queue)
         self._window = threading.Lock()  # held by the tick thread from its start to its last view
         self._window_held = False
@@ -210,6 +255,7 @@ class Coordinator:
         self._in_cl = np.zeros(0, dtype=np.int64)
         self._in_rv = np.zeros(0, dtype=np.int64)
         self._in_fresh = np.zeros(0, dtype=bool)
+        self._in_late = np.zeros(0, dtype=bool)  # staged after the last preparation of the views
         self._fresh: dict[int, tuple] = {}
         self._events: deque = deque()
         # participants
@@ -228,6 +274,8 @@ class Coordinator:
         self._pending_routing: tuple[Routing, AvatarHost | None, TrialConfig] | None = None
         self._avatar: AvatarHost | None = None
         self._avatar_x = 0.0
+        # (host, AvatarStep): the avatar's state for the next tick, stepped after this tick's views
+        self._avatar_next: tuple[AvatarHost, object] | None = None
         self._trial_members: set[int] = set()
         self._state = "waiting"
         self._trial_index: int | None = None
@@ -257,6 +305,9 @@ class Coordinator:
         self._view_pubs: dict[int, object] = {}
         self._present_sorted: tuple[int, ...] | None = None  # cache, reset on presence changes
         self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
+        self._v_viewers_of: dict[int, list[int]] = {}
+        self._prep: _Prepared | None = None  # the next tick's views, prepared before its deadline
+        self.prep_ns: deque = deque(maxlen=4096)  # time each preparation took
         self._admission: dict[int, Admission] = {}
         self._subs: list = []
         self._token = None
@@ -292,10 +343,31 @@ class Coordinator:
         except Exception:
             self.close()
             raise
+        if self.realtime and self._old_switch is None:
+            # a thread waiting for the GIL gets it after at most the switch interval (5 ms by
+            # default): the real-time tick thread must not wait that long behind the ingest
+            self._old_switch = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._old_switch, REALTIME_SWITCH_INTERVAL_S))
         self._ingest_thread = threading.Thread(target=self._ingest_loop, name="chronos-ingest", daemon=True)
         self._ingest_thread.start()
-        self._thread = threading.Thread(target=self._run, name="chronos-tick", daemon=True)
-        self._thread.start()
+        if self.tick_thread:
+            self._thread = threading.Thread(target=self._run, name="chronos-tick", daemon=True)
+            self._thread.start()
+        else:
+            self.pacer = TickPacer(self.tick_hz)
+
+    def manual_prepare(self) -> None:
+        """Without a tick thread (``tick_thread=False``: tests, offline drivers): prepare the next
+        tick's views now, as the tick thread does ``prepare_lead_ms`` before each deadline."""
+        self._prepare()
+
+    def manual_tick(self) -> int:
+        """Without a tick thread: run the next tick now (its views go out); returns its index."""
+        k = self.pacer.k
+        self.pacer.k += 1
+        self._tick(k)
+        self.proc_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
+        return k
 
     def close(self) -> None:
         self._stop.set()
@@ -325,6 +397,9 @@ class Coordinator:
                 pass
         self._z = None
         self._sink.close()
+        if self._old_switch is not None:
+            sys.setswitchinterval(self._old_switch)
+            self._old_switch = None
 
     def now_ns(self) -> int:
         """Server clock (Unix-epoch ns, monotonic); deadlines in set_state/ask use it."""
@@ -574,6 +649,7 @@ class Coordinator:
                 self._in_cl[r] = s.client_time_ns
                 self._in_rv[r] = recv
                 self._in_fresh[r] = True
+                self._in_late[r] = True
             else:
                 self._fresh[pid] = (s.x, s.client_time_ns, recv)
         self._sink.put(keys.TOPIC_HAND, s, recv)
@@ -600,11 +676,28 @@ class Coordinator:
                 log.info("tick thread runs SCHED_FIFO priority 10")
             except (AttributeError, PermissionError, OSError) as e:
                 log.warning("cannot use real-time scheduling for the tick (%s); running normally", e)
-        self.pacer = TickPacer(self.tick_hz)
+        self.pacer = pacer = TickPacer(self.tick_hz)
         self._sink.defer_ident = threading.get_ident()  # the tick's records: one sink item per tick
         try:
             while not self._stop.is_set():
-                k, deadline, late = self.pacer.wait(self._stop)
+                deadline = pacer.upcoming()
+                lead = self._lead_ns()
+                if lead and time.monotonic_ns() < deadline - lead:
+                    if pacer.sleep_until(deadline - lead, self._stop):
+                        break
+                    if self.quiet_window:  # the ingest holds still here too; what it stages after is patched in
+                        self._window.acquire()
+                        self._window_held = True
+                    try:
+                        self._prepare(deadline)
+                    except Exception:  # noqa: BLE001 - the tick prepares again
+                        self._prep = None
+                        self.counts["tick_errors"] += 1
+                        if self.counts["tick_errors"] == 1:
+                            log.exception("preparing tick %d failed (further failures counted)", pacer.k)
+                    finally:
+                        self._end_window()
+                k, deadline, late = pacer.wait(self._stop)
                 if self._stop.is_set():
                     break
                 t0 = time.monotonic_ns()
@@ -614,6 +707,7 @@ class Coordinator:
                 try:
                     self._tick(k)
                 except Exception:  # noqa: BLE001 - one bad tick must not end the session
+                    self._prep = None
                     self.counts["tick_errors"] += 1
                     if self.counts["tick_errors"] == 1:
                         log.exception("tick %d failed (further failures counted)", k)
@@ -625,6 +719,15 @@ class Coordinator:
                     self.on_tick(k)
         finally:
             self._sink.flush()  # records the tick thread put after its last tick (e.g. in on_tick)
+
+    def _lead_ns(self) -> int:
+        """How long before a deadline the views are prepared: ``prepare_lead_ms``, or more when the
+        recent preparations took longer (1.5 x the slowest of the last 40 + 0.2 ms; at most a
+        third of the period). 0 disables the preparation (everything at the deadline)."""
+        if self.prepare_lead_ns <= 0:
+            return 0
+        recent = max(list(self.prep_ns)[-40:], default=0)
+        return int(min(max(self.prepare_lead_ns, 1.5 * recent + 200_000), 1e9 / self.tick_hz / 3))
 
     def _end_window(self) -> None:
         if self._window_held:
@@ -648,6 +751,7 @@ class Coordinator:
                 self._in_cl = np.append(self._in_cl, np.int64(0))
                 self._in_rv = np.append(self._in_rv, np.int64(0))
                 self._in_fresh = np.append(self._in_fresh, False)
+                self._in_late = np.append(self._in_late, False)
         return r
 
     def _reset_row(self, r: int) -> None:
@@ -675,14 +779,17 @@ class Coordinator:
         # per viewer: identity rows in slot order (-1 = the avatar), a picker of their x values and
         # the %-template of the whole View payload (the instruction is fixed within a trial)
         self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
+        self._v_viewers_of = viewers_of = {}  # row -> the viewers whose balls show it
         beh = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
         for v, idents in routing.slots.items():
             idx = [-1 if i == AVATAR else self._rows[i] for i in idents]
             instr = "rest" if (v == routing.replaced and beh == "rest") else "move"
             self._v_idx[v] = np.asarray(idx, dtype=np.int64)
             self._v_get[v] = _getter(idx)
-            self._v_tpl[v] = view_templates(v, len(idx), instr)
-            self._v_ends[v] = (b'{"v":1,"participant":%d,' % v, b'],"instruction":"%s"}' % instr.encode())
+            pre, self._v_tpl[v], post = view_parts(v, len(idx), instr)
+            self._v_ends[v] = (pre, post)
+            for i in set(idx) - {-1}:
+                viewers_of.setdefault(i, []).append(v)
         now = self.now_ns()
         slots = {str(v): {str(i + 1): ident for i, ident in enumerate(routing.identity_strings(v))}
                  for v in routing.slots}
@@ -694,19 +801,20 @@ class Coordinator:
             self._order_sum[:] = 0.0
             self._order_n = 0
 
-    def _tick(self, k: int) -> None:
-        wake_mono = time.monotonic_ns()
-        self.tick_wake_mono_ns = wake_mono
-        now = self.clock.to_server(wake_mono)
-        self.tick = k
+    def _prepare(self, deadline_mono: int | None = None) -> None:
+        """Everything of the next tick's views that does not need the samples still to come: the
+        pending trial, the events, each present viewer's balls from the samples staged so far
+        and the avatar as it will be shown. Runs ``prepare_lead`` before the deadline (or at the
+        tick, when something changed meanwhile); the tick then re-formats only the viewers whose
+        balls changed since (late samples, liveness)."""
+        t_start = time.monotonic_ns()
+        now = self.clock.now_ns()
         if self._pending_routing is not None:
             self._install_routing()
-        # events (presence, answers, pongs)
-        while self._events:
+        while self._events:  # presence, answers, pongs
             self._handle_event(self._events.popleft(), now)
         with self._lock:
             state, trial_index = self._state, self._trial_index
-        # ---- the latest accepted sample of every participant (staged per row by the ingest thread)
         if self._fresh:  # participants without a row yet: give them one, stage their sample
             with self._in_lock:
                 new, self._fresh = self._fresh, {}
@@ -719,54 +827,128 @@ class Coordinator:
                         self._in_x[r], self._in_cl[r], self._in_rv[r] = x, c, r_ns
                         self._in_fresh[r] = True
         n = len(self._pids)
+        # the staged arrays hold every row's latest accepted sample (taken or not)
+        with self._in_lock:
+            x_now, rv_now, fresh_now = self._in_x.copy(), self._in_rv.copy(), self._in_fresh.copy()
+            self._in_late[:] = False
+        at = now if deadline_mono is None else self.clock.to_server(deadline_mono)
+        est = self._est
+        live = (((est.n_samples > 0) | fresh_now) & ((at - rv_now) < self.stale_ns)) if n \
+            else np.zeros(0, bool)
+        # the avatar as shown at the tick: its state there, integrated during the previous tick from
+        # that tick's estimates (forward Euler needs nothing newer)
+        routing, host = self._routing, self._avatar
+        show = state in BALL_STATES and routing is not None
+        shown = None
+        if show and host is not None and len(self._m_rows):
+            nxt = self._avatar_next
+            if nxt is None or nxt[0] is not host:  # the trial's first ball tick: its initial state
+                m = self._m_amp & live[self._m_rows]
+                nxt = (host, host.shown(est.amp_p_pos[self._m_rows], est.amp_p_neg[self._m_rows], m))
+            shown = nxt[1]
+            self._avatar_x = shown.x
+        present = self._present_sorted
+        if present is None:
+            with self._lock:
+                present = self._present_sorted = tuple(sorted(self._present))
+        pubs = self._view_pubs
+        views = []  # per present viewer: [pid, publisher, pre, balls, post]
+        xb = live_ext = None
+        if show:
+            xs = np.clip(x_now, -X_LIMIT, X_LIMIT).tolist()
+            xs.append(float(self._avatar_x))  # index -1: the avatar
+            xb = _json_floats(xs)
+            live_ext = np.append(live, host is not None)
+            all_live = bool(live_ext.all())
+        for pid in present:
+            pub = pubs.get(pid)
+            if pub is None:
+                pub = pubs[pid] = self._declare_view_pub(pid)
+            if show and pid in self._v_tpl:
+                pre, post = self._v_ends[pid]
+                views.append([pid, pub, pre, self._balls(pid, xb, live_ext, all_live), post])
+            else:
+                views.append([pid, pub, b'{"v":1,"participant":%d,' % pid, b"", b'],"instruction":"move"}'])
+        self._prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
+                               live=live, xb=xb, live_ext=live_ext, views=views, shown=shown,
+                               row_of_view={v[0]: i for i, v in enumerate(views)})
+        self.prep_ns.append(time.monotonic_ns() - t_start)
+
+    def _balls(self, pid: int, xb: list, live_ext: np.ndarray, all_live: bool) -> bytes:
+        """The ``balls`` array's content of ``pid``'s View (slot order; rows not live left out)."""
+        if all_live or live_ext[self._v_idx[pid]].all():  # the common case: one C-level format
+            return self._v_tpl[pid] % self._v_get[pid](xb)
+        return b",".join(b'{"slot":%d,"x":%s}' % (s_ + 1, xb[i]) for s_, i in enumerate(self._v_idx[pid])
+                         if live_ext[i])
+
+    def _tick(self, k: int) -> None:
+        wake_mono = time.monotonic_ns()
+        self.tick_wake_mono_ns = wake_mono
+        now = self.clock.to_server(wake_mono)
+        self.tick = k
+        prep = self._prep
+        if (prep is None or self._pending_routing is not None or prep.routing is not self._routing
+                or prep.present is not self._present_sorted or self._state != prep.state
+                or self._trial_index != prep.trial_index or len(prep.live) != len(self._pids)):
+            self._prepare()  # nothing prepared, or something changed since: prepare now
+            prep = self._prep
+        self._prep = None
+        state, trial_index = prep.state, prep.trial_index
+        # ---- the samples accepted since the last tick (staged per row by the ingest thread)
+        n = len(self._pids)
         with self._in_lock:
             rows = np.flatnonzero(self._in_fresh)
+            late = np.flatnonzero(self._in_late) if prep.xb is not None else None
             if rows.size:
                 x_in, cl, rv = self._in_x[rows], self._in_cl[rows], self._in_rv[rows]
                 self._in_fresh[rows] = False
+                self._in_late[rows] = False
         active = np.zeros(n, bool)
-        dts = np.full(n, self.dt)
         if rows.size:
             active[rows] = True
             self._x[rows] = x_in
+            self._last_recv_ns[rows] = rv
+        est = self._est
+        # who shows a ball: seen at least once (now or before) and heard from recently
+        live = (((est.n_samples > 0) | active) & ((now - self._last_recv_ns) < self.stale_ns)) if n \
+            else np.zeros(0, bool)
+        tr = self.trace
+        if tr is not None:
+            marks = [("ingest", time.monotonic_ns())]
+        # ---- views: re-format those whose balls changed since they were prepared, put them all
+        if prep.xb is not None:
+            changed = np.flatnonzero(live != prep.live)
+            if late.size or changed.size:
+                self._patch_views(prep, late, changed, live)
+        self._publish_views(prep, k, now)
+        if tr is not None:
+            marks.append(("views", time.monotonic_ns()))
+        # ---- Algorithm 1 on this tick's samples, each with its own Δt from its client timestamps
+        dts = np.full(n, self.dt)
+        if rows.size:
             prev = self._last_client_ns[rows]
             ok = (prev > 0) & (cl > prev)
             gap = np.clip((cl - prev) * 1e-9, 0.25 * self.dt, 4 * self.dt)
             dts[rows] = np.where(ok, gap, self.dt)
             self._last_client_ns[rows] = cl
-            self._last_recv_ns[rows] = rv
             self.wait_ns.extend((now - rv).tolist())
-        tr = self.trace
-        if tr is not None:
-            marks = [("ingest", time.monotonic_ns())]
         if n:
             dt_arg = dts if self.est_params.centre_time_constant_s is None else self.dt
             self._est = estimator_step(self._est, self._x, dt_arg, self.est_params, active=active)
         est = self._est
-        live = (est.n_samples > 0) & ((now - self._last_recv_ns) < self.stale_ns) if n else np.zeros(0, bool)
         if tr is not None:
             marks.append(("estimator", time.monotonic_ns()))
-        # ---- avatar
-        routing = self._routing
-        in_trial = state in BALL_STATES
-        av_step = None
-        if routing is not None and self._avatar is not None and in_trial and len(self._m_rows):
-            rows = self._m_rows
-            lv = live[rows]
-            av_step = self._avatar.step(est.theta[rows], self._m_obs & lv, est.amp_p_pos[rows],
-                                        est.amp_p_neg[rows], self._m_amp & lv)
-            self._avatar_x = av_step.x
-        if tr is not None:
-            marks.append(("avatar", time.monotonic_ns()))
-        # ---- order parameters over the trial's live network humans (the replaced one excluded)
+        # ---- order parameters over the trial's live network humans (the replaced one excluded),
+        # with the avatar as shown at this tick
+        routing, host, shown = self._routing, self._avatar, prep.shown
         r_net = r_tot = math.nan
         if routing is not None and len(self._m_rows):
             sel = self._m_rows[self._m_net & live[self._m_rows]]
             if sel.size:
                 z = np.exp(1j * est.theta[sel])
                 r_net = float(abs(z.mean()))
-                if av_step is not None:
-                    r_tot = float(abs((z.sum() + np.exp(1j * self._avatar.theta)) / (sel.size + 1)))
+                if shown is not None:
+                    r_tot = float(abs((z.sum() + np.exp(1j * shown.theta)) / (sel.size + 1)))
                 else:
                     r_tot = r_net
                 if state == "trial":
@@ -776,10 +958,15 @@ class Coordinator:
         self.last_r = (r_net, r_tot)
         if tr is not None:
             marks.append(("order", time.monotonic_ns()))
-        # ---- views
-        self._publish_views(k, now, state, trial_index, live)
+        # ---- the avatar's step to the next tick, on this tick's estimates
+        self._avatar_next = None
+        if shown is not None:
+            rows_m = self._m_rows
+            lv = live[rows_m]
+            self._avatar_next = (host, host.step(est.theta[rows_m], self._m_obs & lv, est.amp_p_pos[rows_m],
+                                                 est.amp_p_neg[rows_m], self._m_amp & lv))
         if tr is not None:
-            marks.append(("views", time.monotonic_ns()))
+            marks.append(("avatar", time.monotonic_ns()))
         # ---- records
         if n:
             pids = list(self._pids)
@@ -787,62 +974,57 @@ class Coordinator:
                 v=1, tick=k, server_time_ns=now, trial_index=trial_index, state=state, participants=pids,
                 x=self._x.tolist(), theta=est.theta.tolist(), amp_pos=est.amp_p_pos.tolist(),
                 amp_neg=est.amp_p_neg.tolist(), fresh=active.tolist(), r_net=r_net, r_tot=r_tot), now)
-        if av_step is not None:
+        if shown is not None:  # the avatar as this tick's views showed it
             self._sink.put(keys.TOPIC_AVATAR, AvatarState(
-                tick=k, server_time_ns=now, kind=self._avatar.kind, theta=av_step.theta,
-                omega=av_step.omega, x=av_step.x, amp_pos=av_step.amp_pos, amp_neg=av_step.amp_neg,
-                substeps=av_step.substeps, action=av_step.action, delta_omega=av_step.delta_omega,
-                q_values=av_step.q_values, xi=av_step.xi), now)
+                tick=k, server_time_ns=now, kind=host.kind, theta=shown.theta,
+                omega=shown.omega, x=shown.x, amp_pos=shown.amp_pos, amp_neg=shown.amp_neg,
+                substeps=shown.substeps, action=shown.action, delta_omega=shown.delta_omega,
+                q_values=shown.q_values, xi=shown.xi), now)
         if tr is not None:
             marks.append(("records", time.monotonic_ns()))
         # ---- periodic: control, admission, pings, prompts, stats
         self._periodic(now)
         if tr is not None:
             marks.append(("periodic", time.monotonic_ns()))
-            out, t = {}, wake_mono
+            out, t = {"prepare": self.prep_ns[-1] if self.prep_ns else 0}, wake_mono
             for name, m in marks:
                 out[name], t = m - t, m
             tr.append(out)
 
-    def _publish_views(self, k: int, now: int, state: str, trial_index, live: np.ndarray) -> None:
-        """Build (one C-level %-format per view, floats as pydantic writes them) and put every
-        present participant's View; ends the quiet window; queues the View records after it."""
-        routing = self._routing
-        show = state in BALL_STATES and routing is not None
-        head = view_head(k, now, state, trial_index)
-        if show:
-            xs = np.clip(self._x, -X_LIMIT, X_LIMIT).tolist()
-            xs.append(float(self._avatar_x))  # index -1: the avatar
-            xb = _json_floats(xs)
-            live_ext = np.append(live, self._avatar is not None)
-            all_live = bool(live_ext.all())
-            tpls, gets, idxs = self._v_tpl, self._v_get, self._v_idx
-        present = self._present_sorted
-        if present is None:
-            with self._lock:
-                present = self._present_sorted = tuple(sorted(self._present))
-        pubs = self._view_pubs
+    def _patch_views(self, prep: "_Prepared", late: np.ndarray, changed: np.ndarray, live: np.ndarray) -> None:
+        """Re-format the prepared views that show a row with a sample staged after the preparation
+        (``late``) or whose liveness changed since (``changed``)."""
+        xb = prep.xb
+        if late.size:
+            vals = _json_floats(np.clip(self._x[late], -X_LIMIT, X_LIMIT).tolist())
+            for r, b in zip(late.tolist(), vals):
+                xb[r] = b
+        rows = np.union1d(late, changed)
+        live_ext = np.append(live, prep.live_ext[-1])
+        viewers_of, pos = self._v_viewers_of, prep.row_of_view
+        todo = set()
+        for r in rows.tolist():
+            todo.update(viewers_of.get(r, ()))
+        self.counts["views_patched"] += len(todo)
+        all_live = bool(live_ext.all())
+        views = prep.views
+        for pid in todo:
+            i = pos.get(pid)
+            if i is not None and pid in self._v_tpl:
+                views[i][3] = self._balls(pid, xb, live_ext, all_live)
+
+    def _publish_views(self, prep: "_Prepared", k: int, now: int) -> None:
+        """Put every present participant's View (prepared parts around this tick's head); ends the
+        quiet window; queues the View records after it."""
+        head = view_head(k, now, prep.state, prep.trial_index)
         payloads = []
-        for pid in present:
-            tpl = tpls.get(pid) if show else None
-            if tpl is None:
-                payload = b'{"v":1,"participant":%d,%s],"instruction":"move"}' % (pid, head)
-            elif all_live or live_ext[idxs[pid]].all():  # the common case
-                payload = tpl % ((head,) + gets[pid](xb))
-            else:  # somebody is missing: leave their row out (the slots keep their numbers)
-                idx = idxs[pid]
-                balls = b",".join(b'{"slot":%d,"x":%s}' % (s_ + 1, xb[i]) for s_, i in enumerate(idx)
-                                  if live_ext[i])
-                pre, post = self._v_ends[pid]
-                payload = pre + head + balls + post
-            pub = pubs.get(pid)
-            if pub is None:
-                pub = pubs[pid] = self._declare_view_pub(pid)
+        for _pid, pub, pre, balls, post in prep.views:
+            payload = pre + head + balls + post
             pub.put(payload)
             payloads.append(payload)
         self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
         self._end_window()
-        self.counts["views_sent"] += len(present)
+        self.counts["views_sent"] += len(payloads)
         if self.record_views and self._sink.sink is not None:
             for payload in payloads:
                 self._sink.put(keys.TOPIC_VIEW, _lazy_view_bytes(payload), now)
