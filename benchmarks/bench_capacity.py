@@ -9,7 +9,9 @@ window, the tick missed no deadline and at least 95 % of the nominal samples (N 
 accepted. Prints per size: missed deadlines, tick lateness p99, server processing p50/p99 (tick
 start -> the last view handed to Zenoh), the whole tick's work p50/p99 (also the records and the
 periodic clock pings / admission / control traffic that follow the views), accepted rate, and
-finally the largest passing size per graph next to the original Chronos' 7. ``--sections``
+finally the largest passing size per graph next to the original Chronos' 7. ``--baseline`` runs
+each size a second time with the views built at the deadline (``--prepare-lead-ms 0``; the
+avatar still steps after the views) and prints the processing ratio. ``--sections``
 adds the mean time per section of the tick (ingest, estimator, avatar, order, views, records,
 periodic).
 
@@ -110,7 +112,7 @@ def loadgen(port: int, lo: int, hi: int, seconds: float) -> None:
 
 
 def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per_proc: int,
-            load: str = "synth", sections: bool = False) -> dict:
+            load: str = "synth", sections: bool = False, prepare_lead_ms: float = 1.0) -> dict:
     from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
     from chronos_py.wire.zconfig import free_tcp_port, make_config
 
@@ -118,7 +120,7 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
     cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False)
     pids = list(range(1, n + 1))
     coord = Coordinator(session="cap", zenoh_config=cfg, roster=set(pids), realtime=realtime,
-                        record_views=False)
+                        record_views=False, prepare_lead_ms=prepare_lead_ms)
     coord.preload_policy(policy)
     procs = []
     with coord:
@@ -197,6 +199,10 @@ def main(argv=None) -> int:
     ap.add_argument("--load", choices=("synth", "raw"), default="synth",
                     help="synth: chronos-synth humans (default); raw: light sine publishers")
     ap.add_argument("--sections", action="store_true", help="mean time per section of the tick")
+    ap.add_argument("--prepare-lead-ms", type=float, default=1.0,
+                    help="the coordinator's view preparation lead (0: views built at the deadline)")
+    ap.add_argument("--baseline", action="store_true",
+                    help="also run each size with --prepare-lead-ms 0 (same run) and print the ratio")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--loadgen", nargs=4, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -213,7 +219,8 @@ def main(argv=None) -> int:
             best[graph] = 0
             for n in args.sizes:
                 r = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
-                            args.sections)
+                            args.sections, args.prepare_lead_ms)
+                r["prepare_lead_ms"] = args.prepare_lead_ms
                 rows.append(r)
                 print(f"  {graph:8s} N={n:4d}  missed {r['missed']:4d}  late p99 {r['late_p99_ms']:7.3f} ms  "
                       f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms  "
@@ -224,6 +231,15 @@ def main(argv=None) -> int:
                 if r["sections_mean_ms"]:
                     print("      sections (mean ms): " + "  ".join(
                         f"{k} {v:.3f}" for k, v in r["sections_mean_ms"].items()), flush=True)
+                if args.baseline:
+                    b = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
+                                False, 0.0)
+                    b["prepare_lead_ms"] = 0.0
+                    r["baseline"] = b
+                    print(f"      baseline (views built at the deadline): processing p50 {b['views_p50_ms']:6.3f} "
+                          f"p99 {b['views_p99_ms']:6.3f} ms, missed {b['missed']}; ratio prepared/baseline "
+                          f"p50 {r['views_p50_ms'] / b['views_p50_ms']:.2f} p99 {r['views_p99_ms'] / b['views_p99_ms']:.2f}",
+                          flush=True)
                 if r["passed"] and not failed.get(graph):
                     best[graph] = n  # every size up to n passed
                 if not r["passed"]:

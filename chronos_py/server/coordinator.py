@@ -42,6 +42,7 @@ simulator, where the avatar's step uses the phases at the start of the step.
 
 from __future__ import annotations
 
+import gc
 import logging
 import math
 import os
@@ -135,6 +136,15 @@ class _Prepared:
     views: list  # per present viewer: [pid, publisher, prefix, balls, suffix]
     shown: object  # the AvatarStep the views show, or None
     row_of_view: dict
+
+
+def freeze_long_lived_objects() -> None:
+    """Collect, then move every object alive now out of the garbage collector's scans
+    (``gc.freeze``). A full (generation 2) collection scans every tracked object; with torch
+    loaded that took 13-86 ms in the middle of a session — several missed ticks — and only
+    objects created later are scanned after this."""
+    gc.collect()
+    gc.freeze()
 
 
 class _SinkPump:
@@ -350,6 +360,7 @@ class Coordinator:
             sys.setswitchinterval(min(self._old_switch, REALTIME_SWITCH_INTERVAL_S))
         self._ingest_thread = threading.Thread(target=self._ingest_loop, name="chronos-ingest", daemon=True)
         self._ingest_thread.start()
+        freeze_long_lived_objects()
         if self.tick_thread:
             self._thread = threading.Thread(target=self._run, name="chronos-tick", daemon=True)
             self._thread.start()
@@ -483,6 +494,7 @@ class Coordinator:
             for _ in range(5):  # TorchScript's profiling executor optimizes on the first calls
                 pol.q_values(xi)
             self._policy_cache[policy] = pol
+            freeze_long_lived_objects()  # torch's objects: out of the collector's full scans
         return pol
 
     def set_state(self, state: str, trial_index: int | None = None, until_ns: int | None = None,
