@@ -56,7 +56,7 @@ register("/presence", _W + "Presence", "coordinator", "presence changes (livelin
 register("/admission", _W + "Admission", "coordinator", "admission status sent to a participant")
 register("/latency", _R + "LatencySample", "coordinator", "clock probe: round-trip time and clock offset per participant")
 register("/phases", _R + "PhaseEstimates", "coordinator", "per tick: positions, Algorithm 1 phases and amplitudes, r_net, r_tot")
-register("/avatar", _R + "AvatarState", "coordinator", "per tick with an avatar: theta_a, omega_a, x_a, action, Q-values, xi")
+register("/avatar", _R + "AvatarState", "coordinator", "per tick with an avatar, as its views showed it: theta_a, omega_a, x_a, action, Q-values, xi")
 register("/slots", _R + "SlotAssignment", "coordinator", "per trial: slot -> identity of every participant's view")
 register("/trial_config", _R + "TrialConfig", "coordinator", "the interaction set-up as applied by the coordinator")
 register("/rejected", _R + "RejectedInput", "coordinator", "a refused payload, its reason and the running count")

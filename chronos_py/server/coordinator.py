@@ -140,9 +140,9 @@ class _Prepared:
 
 def freeze_long_lived_objects() -> None:
     """Collect, then move every object alive now out of the garbage collector's scans
-    (``gc.freeze``). A full (generation 2) collection scans every tracked object; with torch
-    loaded that took 13-86 ms in the middle of a session — several missed ticks — and only
-    objects created later are scanned after this."""
+    (``gc.freeze``). A full (generation 2) collection scans every tracked object: with torch
+    loaded that takes 20-90 ms (measured at start-up), several ticks if one falls in a trial;
+    after this only the objects created later are scanned."""
     gc.collect()
     gc.freeze()
 

@@ -37,7 +37,9 @@ class PhaseEstimates(RecordModel):
 
 
 class AvatarState(RecordModel):
-    """The avatar after this tick's update."""
+    """The avatar as this tick's views show it: its state at this tick, integrated during the
+    previous tick from that tick's estimates (``substeps``, ``action``, ``q_values``, ``xi`` are of
+    that integration; ``substeps`` = 0 on a trial's first ball tick, the initial state)."""
 
     v: Literal[1] = PROTOCOL_VERSION
     tick: int
@@ -48,7 +50,7 @@ class AvatarState(RecordModel):
     x: float = Field(description="avatar position shown (screen units)")
     amp_pos: float
     amp_neg: float
-    substeps: int = Field(description="controller steps integrated this tick")
+    substeps: int = Field(description="controller steps integrated to reach this state (during the previous tick)")
     action: int | None = Field(default=None, description="action index of the last substep (CA)")
     delta_omega: float | None = None
     q_values: list[float] | None = Field(default=None, description="Q-values of the last substep (CA)")
