@@ -18,13 +18,15 @@ With ``realtime=True`` the tick thread runs SCHED_FIFO priority 10 and the inges
 SCHED_FIFO 5 (so that it is never preempted by ordinary processes while it holds the GIL the
 tick is waiting for).
 
-Quiet window (``quiet_window=True``, the default): from the tick's start until its last view is
-handed to Zenoh, the ingest and sink threads hold still (a real-time ingest thread waits on the
-window lock before its next sample; ordinary-priority threads, which must never hold a lock the
-tick needs, poll a flag instead: ingest every 0.2 ms, sink every 0.5 ms), so the tick thread does not compete for the GIL while it computes and publishes -
-every Zenoh ``put`` releases the GIL, and a hand-sample validation grabbing it there cost the
-tick tens of microseconds per view at 200 participants. Samples arriving meanwhile are stamped on
-receipt, then validated right after the window (they are for the next tick anyway).
+Quiet window (``quiet_window=True``, the default): while the tick prepares its views, and from
+the tick's start until its last view is handed to Zenoh, the ingest and sink threads hold still
+(a real-time ingest thread waits on the window lock before its next sample; ordinary-priority
+threads, which must never hold a lock the tick needs, poll a flag instead: ingest every 0.2 ms,
+sink every 0.5 ms), so the tick thread does not compete for the GIL while it computes and
+publishes - every Zenoh ``put`` releases the GIL, and a hand-sample validation grabbing it there
+cost the tick tens of microseconds per view at 200 participants. Samples arriving meanwhile are
+stamped on receipt, then validated right after the window (those arriving after a preparation
+are patched into the views at the deadline).
 
 Per tick k, in this order: ``prepare_lead_ms`` (1 ms) before its deadline, the tick thread
 *prepares* it: installs a pending trial, handles presence / answers / pongs, and formats the
@@ -77,10 +79,6 @@ log = logging.getLogger("chronos.server")
 Sink = Callable[[str, object, int], None]
 BALL_STATES = ("countdown", "trial")
 REALTIME_SWITCH_INTERVAL_S = 0.00025  # the interpreter's GIL switch interval with realtime=True
-
-
-def _fmt(x: float) -> str:
-    return repr(float(x))
 
 
 _json_floats = json_floats
@@ -317,7 +315,7 @@ class Coordinator:
         self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
         self._v_viewers_of: dict[int, list[int]] = {}
         self._prep: _Prepared | None = None  # the next tick's views, prepared before its deadline
-        self.prep_ns: deque = deque(maxlen=4096)  # time each preparation took
+        self.prep_ns: deque = deque(maxlen=40)  # time each of the last preparations took
         self._admission: dict[int, Admission] = {}
         self._subs: list = []
         self._token = None
@@ -738,7 +736,7 @@ class Coordinator:
         third of the period). 0 disables the preparation (everything at the deadline)."""
         if self.prepare_lead_ns <= 0:
             return 0
-        recent = max(list(self.prep_ns)[-40:], default=0)
+        recent = max(self.prep_ns, default=0)
         return int(min(max(self.prepare_lead_ns, 1.5 * recent + 200_000), 1e9 / self.tick_hz / 3))
 
     def _end_window(self) -> None:
