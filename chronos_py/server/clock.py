@@ -46,6 +46,10 @@ class TickPacer:
     def deadline(self, k: int) -> int:
         return self.t0 + k * self.period_ns
 
+    def index_of(self, deadline_ns: int) -> int:
+        """The tick index k of deadline ``t0 + k * period``."""
+        return int(round((deadline_ns - self.t0) / self.period_ns))
+
     def upcoming(self) -> int:
         """The deadline the next ``wait()`` will sleep until (missed ones skipped), ns."""
         now = time.monotonic_ns()

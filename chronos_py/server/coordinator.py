@@ -134,6 +134,11 @@ class _Prepared:
     views: list  # per present viewer: [pid, publisher, prefix, balls, suffix]
     shown: object  # the AvatarStep the views show, or None
     row_of_view: dict
+    # the whole payloads for the planned tick (index k, head), built ahead; None at the tick
+    k: int | None = None
+    head: bytes | None = None
+    payloads: list | None = None  # per view: bytes
+    zpayloads: list | None = None  # the same as zenoh.ZBytes, ready to put
 
 
 def freeze_long_lived_objects() -> None:
@@ -368,13 +373,14 @@ class Coordinator:
     def manual_prepare(self) -> None:
         """Without a tick thread (``tick_thread=False``: tests, offline drivers): prepare the next
         tick's views now, as the tick thread does ``prepare_lead_ms`` before each deadline."""
-        self._prepare()
+        self._prepare(self.pacer.deadline(self.pacer.k))
 
     def manual_tick(self) -> int:
-        """Without a tick thread: run the next tick now (its views go out); returns its index."""
+        """Without a tick thread: run the next tick now (its views go out, carrying its nominal
+        deadline t0 + k * period as their time); returns its index."""
         k = self.pacer.k
         self.pacer.k += 1
-        self._tick(k)
+        self._tick(k, self.pacer.deadline(k))
         self.proc_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
         return k
 
@@ -715,7 +721,7 @@ class Coordinator:
                     self._window.acquire()
                     self._window_held = True
                 try:
-                    self._tick(k)
+                    self._tick(k, deadline)
                 except Exception:  # noqa: BLE001 - one bad tick must not end the session
                     self._prep = None
                     self.counts["tick_errors"] += 1
@@ -879,9 +885,17 @@ class Coordinator:
                 views.append([pid, pub, pre, self._balls(pid, xb, live_ext, all_live), post])
             else:
                 views.append([pid, pub, b'{"v":1,"participant":%d,' % pid, b"", b'],"instruction":"move"}'])
-        self._prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
-                               live=live, xb=xb, live_ext=live_ext, views=views, shown=shown,
-                               row_of_view={v[0]: i for i, v in enumerate(views)})
+        prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
+                         live=live, xb=xb, live_ext=live_ext, views=views, shown=shown,
+                         row_of_view={v[0]: i for i, v in enumerate(views)})
+        if deadline_mono is not None and self.pacer is not None:  # the whole payloads, ready to put
+            import zenoh
+
+            prep.k = self.pacer.index_of(deadline_mono)
+            prep.head = head = view_head(prep.k, at, state, trial_index)
+            prep.payloads = [pre + head + balls + post for _p, _pub, pre, balls, post in views]
+            prep.zpayloads = [zenoh.ZBytes(b) for b in prep.payloads]
+        self._prep = prep
         self.prep_ns.append(time.monotonic_ns() - t_start)
 
     def _balls(self, pid: int, xb: list, live_ext: np.ndarray, all_live: bool) -> bytes:
@@ -891,10 +905,13 @@ class Coordinator:
         return b",".join(b'{"slot":%d,"x":%s}' % (s_ + 1, xb[i]) for s_, i in enumerate(self._v_idx[pid])
                          if live_ext[i])
 
-    def _tick(self, k: int) -> None:
+    def _tick(self, k: int, deadline_mono: int | None = None) -> None:
+        """Tick ``k``; ``deadline_mono``: its scheduled time (monotonic ns), which the views carry as
+        their ``server_time_ns`` (the wake-up time when None)."""
         wake_mono = time.monotonic_ns()
         self.tick_wake_mono_ns = wake_mono
         now = self.clock.to_server(wake_mono)
+        view_ns = now if deadline_mono is None else self.clock.to_server(deadline_mono)
         self.tick = k
         prep = self._prep
         if (prep is None or self._pending_routing is not None or prep.routing is not self._routing
@@ -926,11 +943,12 @@ class Coordinator:
         if tr is not None:
             marks = [("ingest", time.monotonic_ns())]
         # ---- views: re-format those whose balls changed since they were prepared, put them all
+        patched = ()
         if prep.xb is not None:
             changed = np.flatnonzero(live != prep.live)
             if late.size or changed.size:
-                self._patch_views(prep, late, changed, live)
-        self._publish_views(prep, k, now)
+                patched = self._patch_views(prep, late, changed, live)
+        self._publish_views(prep, k, view_ns, patched, now)
         if tr is not None:
             marks.append(("views", time.monotonic_ns()))
         # ---- Algorithm 1 on this tick's samples, each with its own Δt from its client timestamps
@@ -1001,9 +1019,9 @@ class Coordinator:
                 out[name], t = m - t, m
             tr.append(out)
 
-    def _patch_views(self, prep: "_Prepared", late: np.ndarray, changed: np.ndarray, live: np.ndarray) -> None:
+    def _patch_views(self, prep: "_Prepared", late: np.ndarray, changed: np.ndarray, live: np.ndarray) -> set:
         """Re-format the prepared views that show a row with a sample staged after the preparation
-        (``late``) or whose liveness changed since (``changed``)."""
+        (``late``) or whose liveness changed since (``changed``); returns their indices."""
         xb = prep.xb
         if late.size:
             vals = _json_floats(np.clip(self._x[late], -X_LIMIT, X_LIMIT).tolist())
@@ -1017,21 +1035,34 @@ class Coordinator:
             todo.update(viewers_of.get(r, ()))
         self.counts["views_patched"] += len(todo)
         all_live = bool(live_ext.all())
-        views = prep.views
+        views, done = prep.views, set()
         for pid in todo:
             i = pos.get(pid)
             if i is not None and pid in self._v_tpl:
                 views[i][3] = self._balls(pid, xb, live_ext, all_live)
+                done.add(i)
+        return done
 
-    def _publish_views(self, prep: "_Prepared", k: int, now: int) -> None:
-        """Put every present participant's View (prepared parts around this tick's head); ends the
-        quiet window; queues the View records after it."""
-        head = view_head(k, now, prep.state, prep.trial_index)
-        payloads = []
-        for _pid, pub, pre, balls, post in prep.views:
-            payload = pre + head + balls + post
-            pub.put(payload)
-            payloads.append(payload)
+    def _publish_views(self, prep: "_Prepared", k: int, view_ns: int, patched, now: int) -> None:
+        """Put every present participant's View: the payloads built ahead for this tick where
+        nothing changed since, else the prepared parts around this tick's head. Ends the quiet
+        window; queues the View records (log time ``now``) after it."""
+        views = prep.views
+        if prep.payloads is not None and prep.k == k:
+            head, payloads, zps = prep.head, prep.payloads, prep.zpayloads
+            for i, (_pid, pub, pre, balls, post) in enumerate(views):
+                if i in patched:
+                    payloads[i] = pre + head + balls + post
+                    pub.put(payloads[i])
+                else:
+                    pub.put(zps[i])
+        else:  # built at the tick (nothing prepared for it, or the planned tick was missed)
+            head = view_head(k, view_ns, prep.state, prep.trial_index)
+            payloads = []
+            for _pid, pub, pre, balls, post in views:
+                payload = pre + head + balls + post
+                pub.put(payload)
+                payloads.append(payload)
         self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
         self._end_window()
         self.counts["views_sent"] += len(payloads)

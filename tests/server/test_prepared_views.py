@@ -120,3 +120,44 @@ def test_the_view_shows_the_avatar_state_that_the_record_of_its_tick_holds(port)
         finally:
             for c in clients:
                 c.close()
+
+
+def test_views_built_ahead_carry_their_tick_and_its_scheduled_time(port):
+    """Payloads built at the preparation for the planned tick go out as built (tick index, the
+    deadline's server time); a view with a late sample is rebuilt around the same head."""
+    with Coordinator(session="t", zenoh_config=router_config(port), tick_thread=False) as coord:
+        clients = [ScriptedClient(port, p) for p in (1, 2, 3)]
+        try:
+            for c in clients:
+                c.join()
+
+            def present():
+                coord.manual_prepare()
+                return coord.present() == {1, 2, 3}
+
+            assert wait_for(present)
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="path", slot_seed=2, trial_index=0))
+            coord.set_state("trial", 0)
+            coord.manual_tick()
+            n0 = coord.gate.accepted
+            for c in clients:
+                c.send(0.5 * c.pid)
+            assert wait_for(lambda: coord.gate.accepted == n0 + 3)
+            coord.manual_prepare()
+            k = coord.pacer.k
+            clients[0].send(-2.0)  # late: shown by participant 2 only (a path 1-2-3)
+            assert wait_for(lambda: coord.gate.accepted == n0 + 4)
+            patched = coord.counts["views_patched"]
+            views = _tick_views(coord, clients)
+            assert coord.counts["views_patched"] == patched + 1
+            for c in clients:
+                view = View.model_validate_json(views[c.pid])
+                assert view.tick == k
+                assert view.server_time_ns == coord.clock.to_server(coord.pacer.deadline(k))
+                assert View.model_validate_json(views[c.pid]).model_dump_json().encode() == views[c.pid]
+            assert _balls(coord, views[2], 2) == {"p1": -2.0, "p3": 1.5}
+            assert _balls(coord, views[1], 1) == {"p2": 1.0}
+            assert _balls(coord, views[3], 3) == {"p2": 1.0}
+        finally:
+            for c in clients:
+                c.close()
