@@ -5,9 +5,10 @@ contains the sample, p50 / p99, split into transport (both legs through the rout
 the tick, and server processing; against raw Zenoh through the same router in the same run
 (client session A -> embedded router -> client session B, same machine, same rate).
 
-Set-up: the coordinator (embedded router, ring of 5, naive avatar) in this process; a probe
-process plays participants 1 and 2 (two Zenoh client sessions, A and B) and sends raw messages;
-participants 3-5 are chronos-synth humans in a third process. Participant 1 publishes a unique x
+Set-up: the coordinator (embedded router, ring of 5, naive avatar; ``--participants N`` and
+``--avatar ca`` for the capacity load) in this process; a probe process plays participants 1 and
+2 (two Zenoh client sessions, A and B) and sends raw messages; participants 3..N are
+chronos-synth humans in other processes (50 per process). Participant 1 publishes a unique x
 per sample; participant 2's view shows participant 1's ball, so each sample's journey is
 matched by its x. All times are CLOCK_MONOTONIC of this machine (shared by the processes).
 Per sample: transport = e2e - wait - processing, wait = tick start - server receipt,
@@ -104,6 +105,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--align-lead-ms", type=float, default=None,
                     help="participant 1 phase-locks its publishing to this many ms before the tick")
+    ap.add_argument("--participants", type=int, default=5,
+                    help="ring size: participants 3..N are chronos-synth humans, 50 per process")
+    ap.add_argument("--avatar", choices=("naive", "ca"), default="naive",
+                    help="ca: the bundled ca_dqn.pt attached to everybody (as bench_capacity.py)")
     ap.add_argument("--probe", type=int, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     session = "lat"
@@ -128,23 +133,33 @@ def main(argv=None) -> int:
         # processing = tick start -> the last view handed to Zenoh (records and periodic traffic follow)
         coord.on_tick = lambda k: ticks.__setitem__(k, (coord.tick_wake_mono_ns,
                                                         coord.tick_wake_mono_ns + coord.views_ns[-1]))
-        synth = subprocess.Popen([sys.executable, "-m", "chronos_py.cli.synth", "--participants", "3-5",
-                                  "--connect", f"tcp/127.0.0.1:{port}", "--session", session,
-                                  "--no-multicast-scouting", "--no-exit-on-end",
-                                  "--duration", str(args.seconds + 6)])
+        n = max(3, args.participants)
+        synths = [subprocess.Popen([sys.executable, "-m", "chronos_py.cli.synth", "--participants",
+                                    f"{lo}-{min(lo + 49, n)}", "--connect", f"tcp/127.0.0.1:{port}",
+                                    "--session", session, "--no-multicast-scouting", "--no-exit-on-end",
+                                    "--duration", str(args.seconds + 6 + n / 10)])
+                  for lo in range(3, n + 1, 50)]
+        if args.avatar == "ca":
+            coord.preload_policy("ca_dqn.pt")
         pcmd = [sys.executable, __file__, "--probe", str(port), "--seconds", str(args.seconds)]
         if args.align_lead_ms is not None:
             pcmd += ["--align-lead-ms", str(args.align_lead_ms)]
-        pr = subprocess.Popen(pcmd, stdout=subprocess.PIPE, text=True)
-        t_end = time.monotonic() + 20
-        while coord.present() != {1, 2, 3, 4, 5} and time.monotonic() < t_end:
+        want = set(range(1, n + 1))
+        t_end = time.monotonic() + 20 + n / 5
+        while not want - {1, 2} <= coord.present() and time.monotonic() < t_end:
             time.sleep(0.05)
-        coord.apply_trial(TrialSpec(participants=(1, 2, 3, 4, 5), graph="ring",
-                                    avatar=AvatarSpec(kind="naive"), trial_index=0))
+        pr = subprocess.Popen(pcmd, stdout=subprocess.PIPE, text=True)
+        while coord.present() != want and time.monotonic() < t_end:
+            time.sleep(0.05)
+        avatar = AvatarSpec(kind="naive") if args.avatar == "naive" else AvatarSpec(kind="ca", policy="ca_dqn.pt")
+        coord.apply_trial(TrialSpec(participants=tuple(range(1, n + 1)), graph="ring",
+                                    avatar=avatar, trial_index=0))
         coord.set_state("trial", 0)
         out, _ = pr.communicate(timeout=args.seconds + 60)
-        synth.terminate()
-        synth.wait(10)
+        for synth in synths:
+            synth.terminate()
+        for synth in synths:
+            synth.wait(10)
         stats = coord.stats()
         to_mono = lambda t: t - coord.clock.wall0 + coord.clock.mono0  # noqa: E731
     data = json.loads(out)
@@ -170,14 +185,14 @@ def main(argv=None) -> int:
         "processing_p50_ms": pct(proc, 50), "processing_p99_ms": pct(proc, 99),
         "raw_p50_ms": pct(raw, 50), "raw_p99_ms": pct(raw, 99),
         "missed_deadlines": stats["missed_deadlines"], "realtime": args.realtime,
-        "align_lead_ms": args.align_lead_ms,
+        "align_lead_ms": args.align_lead_ms, "participants": n, "avatar": args.avatar,
     }
     res["transport_ratio_p50"] = res["transport_p50_ms"] / res["raw_p50_ms"]
     res["transport_ratio_p99"] = res["transport_p99_ms"] / res["raw_p99_ms"]
     if args.json:
         print(json.dumps(res))
         return 0
-    print(f"end-to-end latency, participant 1 -> view of participant 2, ring of 5 (naive avatar), "
+    print(f"end-to-end latency, participant 1 -> view of participant 2, ring of {n} ({args.avatar} avatar), "
           f"{args.seconds:g} s, {res['samples']} of {res['sent']} samples matched, realtime={args.realtime}, "
           f"align_lead_ms={args.align_lead_ms}")
     print(f"  end to end     p50 {res['e2e_p50_ms']:.3f} ms   p99 {res['e2e_p99_ms']:.3f} ms")

@@ -101,13 +101,29 @@ def test_cli_bad_arguments(tmp_path, capsys):
     assert "no .mcap" in capsys.readouterr().err
 
 
+def _mid_trial_cut(path) -> int:
+    """A byte offset in the middle of the first chunk past 45 % of the file whose messages all lie
+    inside one trial: a recording cut there was killed in the middle of that trial."""
+    from mcap.reader import make_reader
+
+    trials = load_session(path).trials
+    with open(path, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    size = path.stat().st_size
+    for c in chunks:
+        if c.chunk_start_offset >= 0.45 * size and any(
+                t.time_ns[0] < c.message_start_time and c.message_end_time < t.time_ns[-1] for t in trials):
+            return c.chunk_start_offset + c.chunk_length // 2
+    raise AssertionError("no chunk lies inside a trial")
+
+
 def test_truncated_and_recovered_recording_still_analyses(simulated_recording, tmp_path):
     from chronos_py.analysis.report import analyse_session
     from chronos_py.recording import recover
 
     data = simulated_recording.read_bytes()
     broken = tmp_path / "broken.mcap"
-    broken.write_bytes(data[: int(len(data) * 0.55)])  # as if killed mid-session
+    broken.write_bytes(data[: _mid_trial_cut(simulated_recording)])  # as if killed mid-trial
     s = load_session(broken)
     assert s.truncated and 3 <= len(s.trials) < 12
     fixed = tmp_path / "fixed.mcap"
