@@ -155,6 +155,7 @@ def main(argv=None) -> int:
         coord.apply_trial(TrialSpec(participants=tuple(range(1, n + 1)), graph="ring",
                                     avatar=avatar, trial_index=0))
         coord.set_state("trial", 0)
+        missed0 = coord.stats()["missed_deadlines"]  # the load generators' start-up is not measured
         out, _ = pr.communicate(timeout=args.seconds + 60)
         for synth in synths:
             synth.terminate()
@@ -184,7 +185,7 @@ def main(argv=None) -> int:
         "wait_p50_ms": pct(wait, 50), "wait_p99_ms": pct(wait, 99), "wait_max_ms": pct(wait, 100),
         "processing_p50_ms": pct(proc, 50), "processing_p99_ms": pct(proc, 99),
         "raw_p50_ms": pct(raw, 50), "raw_p99_ms": pct(raw, 99),
-        "missed_deadlines": stats["missed_deadlines"], "realtime": args.realtime,
+        "missed_deadlines": stats["missed_deadlines"] - missed0, "realtime": args.realtime,
         "align_lead_ms": args.align_lead_ms, "participants": n, "avatar": args.avatar,
     }
     res["transport_ratio_p50"] = res["transport_p50_ms"] / res["raw_p50_ms"]
