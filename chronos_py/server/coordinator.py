@@ -141,6 +141,12 @@ class _Prepared:
     zpayloads: list | None = None  # the same as zenoh.ZBytes, ready to put
 
 
+def _payloads(views: list, head: bytes) -> list[bytes]:
+    """The whole View payloads of prepared ``views`` ([pid, publisher, prefix, balls, suffix]
+    each) around one tick's ``head``."""
+    return [pre + head + balls + post for _pid, _pub, pre, balls, post in views]
+
+
 def freeze_long_lived_objects() -> None:
     """Collect, then move every object alive now out of the garbage collector's scans
     (``gc.freeze``). A full (generation 2) collection scans every tracked object: with torch
@@ -286,7 +292,6 @@ class Coordinator:
         self._routing: Routing | None = None
         self._pending_routing: tuple[Routing, AvatarHost | None, TrialConfig] | None = None
         self._avatar: AvatarHost | None = None
-        self._avatar_x = 0.0
         # (host, AvatarStep): the avatar's state for the next tick, stepped after this tick's views
         self._avatar_next: tuple[AvatarHost, object] | None = None
         self._trial_members: set[int] = set()
@@ -842,15 +847,13 @@ class Coordinator:
                     if not self._in_fresh[r]:  # else the staged sample is the newer one
                         self._in_x[r], self._in_cl[r], self._in_rv[r] = x, c, r_ns
                         self._in_fresh[r] = True
-        n = len(self._pids)
         # the staged arrays hold every row's latest accepted sample (taken or not)
         with self._in_lock:
             x_now, rv_now, fresh_now = self._in_x.copy(), self._in_rv.copy(), self._in_fresh.copy()
             self._in_late[:] = False
         at = now if deadline_mono is None else self.clock.to_server(deadline_mono)
         est = self._est
-        live = (((est.n_samples > 0) | fresh_now) & ((at - rv_now) < self.stale_ns)) if n \
-            else np.zeros(0, bool)
+        live = self._shown_rows(fresh_now, rv_now, at)
         # the avatar as shown at the tick: its state there, integrated during the previous tick from
         # that tick's estimates (forward Euler needs nothing newer)
         routing, host = self._routing, self._avatar
@@ -862,7 +865,6 @@ class Coordinator:
                 m = self._m_amp & live[self._m_rows]
                 nxt = (host, host.shown(est.amp_p_pos[self._m_rows], est.amp_p_neg[self._m_rows], m))
             shown = nxt[1]
-            self._avatar_x = shown.x
         present = self._present_sorted
         if present is None:
             with self._lock:
@@ -872,7 +874,7 @@ class Coordinator:
         xb = live_ext = None
         if show:
             xs = np.clip(x_now, -X_LIMIT, X_LIMIT).tolist()
-            xs.append(float(self._avatar_x))  # index -1: the avatar
+            xs.append(shown.x if shown is not None else 0.0)  # index -1: the avatar (if any)
             xb = _json_floats(xs)
             live_ext = np.append(live, host is not None)
             all_live = bool(live_ext.all())
@@ -893,10 +895,15 @@ class Coordinator:
 
             prep.k = self.pacer.index_of(deadline_mono)
             prep.head = head = view_head(prep.k, at, state, trial_index)
-            prep.payloads = [pre + head + balls + post for _p, _pub, pre, balls, post in views]
+            prep.payloads = _payloads(views, head)
             prep.zpayloads = [zenoh.ZBytes(b) for b in prep.payloads]
         self._prep = prep
         self.prep_ns.append(time.monotonic_ns() - t_start)
+
+    def _shown_rows(self, fresh: np.ndarray, recv_ns: np.ndarray, t_ns: int) -> np.ndarray:
+        """(n,) bool: rows that show a ball at server time ``t_ns`` - seen at least once (before,
+        or ``fresh`` now) and last heard from (``recv_ns``) less than ``stale_after_s`` ago."""
+        return ((self._est.n_samples > 0) | fresh) & ((t_ns - recv_ns) < self.stale_ns)
 
     def _balls(self, pid: int, xb: list, live_ext: np.ndarray, all_live: bool) -> bytes:
         """The ``balls`` array's content of ``pid``'s View (slot order; rows not live left out)."""
@@ -935,10 +942,7 @@ class Coordinator:
             active[rows] = True
             self._x[rows] = x_in
             self._last_recv_ns[rows] = rv
-        est = self._est
-        # who shows a ball: seen at least once (now or before) and heard from recently
-        live = (((est.n_samples > 0) | active) & ((now - self._last_recv_ns) < self.stale_ns)) if n \
-            else np.zeros(0, bool)
+        live = self._shown_rows(active, self._last_recv_ns, now)
         tr = self.trace
         if tr is not None:
             marks = [("ingest", time.monotonic_ns())]
@@ -1050,19 +1054,14 @@ class Coordinator:
         views = prep.views
         if prep.payloads is not None and prep.k == k:
             head, payloads, zps = prep.head, prep.payloads, prep.zpayloads
-            for i, (_pid, pub, pre, balls, post) in enumerate(views):
-                if i in patched:
-                    payloads[i] = pre + head + balls + post
-                    pub.put(payloads[i])
-                else:
-                    pub.put(zps[i])
+            for i in patched:
+                payloads[i] = _payloads(views[i:i + 1], head)[0]
+            for i, v in enumerate(views):
+                v[1].put(payloads[i] if i in patched else zps[i])
         else:  # built at the tick (nothing prepared for it, or the planned tick was missed)
-            head = view_head(k, view_ns, prep.state, prep.trial_index)
-            payloads = []
-            for _pid, pub, pre, balls, post in views:
-                payload = pre + head + balls + post
-                pub.put(payload)
-                payloads.append(payload)
+            payloads = _payloads(views, view_head(k, view_ns, prep.state, prep.trial_index))
+            for v, payload in zip(views, payloads):
+                v[1].put(payload)
         self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
         self._end_window()
         self.counts["views_sent"] += len(payloads)
