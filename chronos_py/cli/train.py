@@ -8,7 +8,8 @@ coupling normalization, the training config, seed, git commit, evaluation summar
 :class:`chronos_py.policy.trainer.TrainConfig` (``env:`` the fields of
 :class:`chronos_py.policy.env.EnvConfig`); ``--seed`` / ``--episodes`` override them.
 
-A YAML with ``algorithm: cem_lead`` trains the delay-compensating avatar (kind ``ca_lead_v1``,
+A YAML with ``algorithm: cem_lead`` trains the delay-compensating avatar (kind ``ca_lead_v1``, or
+``ca_lead_sync_v1`` with the synchrony gate,
 :mod:`chronos_py.policy.lead_trainer`) by the cross-entropy method instead
 (``--episodes`` then overrides the number of generations):
 
@@ -109,10 +110,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _train_lead(cfg, out: Path, progress: bool) -> None:
-    """CEM search of the ca_lead_v1 parameters; writes the .pt, .json and a generation log CSV."""
+    """CEM search of the lead parameters; writes the .pt (kind ``ca_lead_v1``, or ``ca_lead_sync_v1``
+    when ``fixed`` turns the synchrony gate on), the .json and a generation log CSV."""
     from chronos_py.core.avatars import OMEGA_BOUNDS
-    from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
-    from chronos_py.policy.kinds import KIND_LEAD
+    from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
+    from chronos_py.policy.kinds import KIND_LEAD, KIND_LEAD_SYNC
     from chronos_py.policy.lead_trainer import train_lead
     from chronos_py.studies.common import write_csv
 
@@ -122,10 +124,11 @@ def _train_lead(cfg, out: Path, progress: bool) -> None:
                "groups_per_generation": cfg.groups_per_generation,
                "episode_seconds": cfg.episode_seconds, "wall_seconds": round(res.wall_seconds, 2),
                "last_generation": res.history[-1] if res.history else None}
-    meta = build_metadata(kind=KIND_LEAD, dt=cfg.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
+    kind = KIND_LEAD_SYNC if params.get("sync_gate", 0.0) > 0 else KIND_LEAD
+    meta = build_metadata(kind=kind, dt=cfg.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
                           training_config=cfg.to_dict(), seed=cfg.seed, name=out.stem,
                           training_summary=summary, lead_params=params)
-    save_policy(LeadLaw(params["gain"]), out, meta)
+    save_policy(lead_law_module(kind, params["gain"]), out, meta)
     rows = [{k: v for k, v in h.items() if k != "mean"} | {f"mean_{k}": v for k, v in h["mean"].items()}
             for h in res.history]
     write_csv(out.with_suffix(".curves.csv"), rows)

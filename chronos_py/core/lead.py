@@ -30,8 +30,17 @@ Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``
   ``warmup_s``. The 1 / (1 + (G / coupling_scale)^2) factor gives strongly coupled groups (large G),
   whose own coupling holds them together, less lead; a huge ``coupling_scale`` disables it.
 
-With dither = 0 the lead stays at ``lead0`` (no estimate); with gain = 0 as well the law is the
-naive avatar. Pure numpy; every parameter may be a scalar or an array (B,) (one value per group,
+* synchrony gate (``sync_gate = 1``; kind ``ca_lead_sync_v1``): r_bar, the observed humans' order
+  parameter |mean_j e^{i theta_j}| averaged over ``sync_time_s``, sets
+  ``g = clip((sync_low + sync_width - r_bar) / sync_width, 0, 1)``, and the law becomes
+  ``omega_a = omega_hat + g * gain * wrap(delta - x)`` with the lead target scaled by g as well.
+  A group that is already synchronized (r_bar >= sync_low + sync_width) gets exactly the naive
+  avatar; why: a strongly coupled group holds itself together, and there both the lead and the
+  phase tracking were measured to cost (Calabrese 2022, docs/policies.md), while a poorly
+  synchronized group (r_bar <= sync_low) gets the full lead.
+
+With dither = 0 the lead stays at ``lead0`` (no estimate); with gain = 0 (or g = 0) the law is
+the naive avatar. Pure numpy; every parameter may be a scalar or an array (B,) (one value per group,
 as the trainer's batched search uses). Units: rad, s, rad/s.
 """
 
@@ -72,6 +81,10 @@ class LeadParams:
     naive_pole_rate: float = 30.0  # 1/s: the naive frequency filter (DESIGN §1.5)
     hold_implausible: float = 0.0  # 1: a response phase that is no lag (w_d L outside [0, pi)) keeps
     #                                the previous L; 0: it reads as L = 0 (the first policies' law)
+    sync_gate: float = 0.0         # 1: gain and lead scaled by the synchrony gate g (kind ca_lead_sync_v1)
+    sync_low: float = 0.7          # r_bar at or below which g = 1
+    sync_width: float = 0.1        # g falls linearly to 0 at r_bar = sync_low + sync_width
+    sync_time_s: float = 5.0       # s: averaging time of r_bar
 
     def to_dict(self) -> dict:
         return {k: (np.asarray(v).tolist() if np.ndim(v) else float(v)) for k, v in asdict(self).items()}
@@ -87,11 +100,11 @@ class LeadParams:
             if not np.all(np.isfinite(v)):
                 raise ValueError(f"LeadParams.{f.name} must be finite, got {v}")
         for name in ("gain", "dither", "dither_min", "min_snr", "kappa", "warmup_s", "max_lag_s",
-                     "naive_pole_rate", "hold_implausible"):
+                     "naive_pole_rate", "hold_implausible", "sync_gate"):
             if np.any(np.asarray(getattr(self, name)) < 0):
                 raise ValueError(f"LeadParams.{name} must be >= 0")
         for name in ("dither_period_s", "response_time_s", "lead_time_s", "coupling_scale",
-                     "dither_response"):
+                     "dither_response", "sync_width", "sync_time_s"):
             if np.any(np.asarray(getattr(self, name)) <= 0):
                 raise ValueError(f"LeadParams.{name} must be > 0")
         if np.any(np.asarray(self.lead_min) > np.asarray(self.lead_max)):
@@ -103,6 +116,7 @@ class LeadSeekingController:
     """Core controller protocol: ``reset(B)``, ``step(theta (B, n), observed, dt) -> omega_a (B,)``.
 
     State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` the current lead (rad),
+    ``sync`` r_bar and ``gate`` g (1 without the synchrony gate),
     ``delta`` lead plus dither (rad), ``dither_amplitude`` (rad), ``lag_s`` the estimated loop lag L (s), ``response_gain``
     G (rad/s per rad), ``target`` the lead target (rad). ``lead`` may be carried into the next
     trial of the same people with :meth:`continue_from`.
@@ -113,8 +127,9 @@ class LeadSeekingController:
         self.params = params.validate()
         self.bounds = (float(bounds[0]), float(bounds[1]))
         self.initial_omega = float(initial_omega)
-        # law: optional callable (B, 4) [x, 1 - |q_a|, omega_hat, delta] -> omega_a (B,), e.g. a
-        # TorchScript policy module; None evaluates omega_hat + gain * wrap(delta - x) here
+        # law: optional callable (B, 4) [x, 1 - |q_a|, omega_hat, delta] (with the synchrony gate
+        # (B, 5) [..., g]) -> omega_a (B,), e.g. a TorchScript policy module; None evaluates
+        # omega_hat + g * gain * wrap(delta - x) here
         self.law = law
         self._start_state: dict | None = None  # continue_from(): the estimator state resets restore
         self.omega_a = np.zeros(1)
@@ -143,6 +158,9 @@ class LeadSeekingController:
         self._V = np.zeros(B, complex)
         self._N = np.zeros(B, complex)  # noise-floor demodulate (off frequency)
         self.snr = np.zeros(B)
+        self.sync = np.full(B, np.nan)   # r_bar; NaN until the first observation
+        self.gate = np.ones(B)
+        self._gated = p["sync_gate"] > 0
         self._prev: np.ndarray | None = None
         self.last_action = self.last_q = self.last_xi = None
         st = self._start_state
@@ -150,7 +168,8 @@ class LeadSeekingController:
             for k, v in st.items():
                 setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
 
-    _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V", "_N")
+    _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V", "_N",
+              "sync", "gate")
 
     def continue_from(self, other: "LeadSeekingController") -> None:
         """Start (now and at every later ``reset`` of the same batch size) from ``other``'s lead and
@@ -168,6 +187,8 @@ class LeadSeekingController:
         n_obs = obs.sum(axis=1)
         any_obs = n_obs > 0
         omega_hat = self._naive.step(theta, obs, dt)
+        if np.any(self._gated):
+            self._update_gate(others, obs, any_obs, dt)
         xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
         x = xi[:, 0].astype(float)
         if self._prev is not None and self._prev.shape == others.shape:
@@ -180,14 +201,24 @@ class LeadSeekingController:
         self.dither_amplitude = np.maximum(amp, p["dither_min"])
         self.delta = self.lead + self.dither_amplitude * np.sin(self._wd * self.t)
         if self.law is None:
-            new = omega_hat + p["gain"] * wrap(self.delta - x)
+            new = omega_hat + self.gate * p["gain"] * wrap(self.delta - x)
             self.last_xi = xi
         else:
-            feats = np.column_stack([x, xi[:, 1], omega_hat, self.delta]).astype(np.float32)
+            cols = [x, xi[:, 1], omega_hat, self.delta] + ([self.gate] if np.any(self._gated) else [])
+            feats = np.column_stack(cols).astype(np.float32)
             new = np.asarray(self.law(feats), float).reshape(-1)
             self.last_xi = feats
         self.omega_a = np.where(any_obs, np.clip(new, *self.bounds), self.omega_a)
         return self.omega_a
+
+    def _update_gate(self, others, obs, ok, dt) -> None:
+        p = self._p
+        r = np.abs((np.exp(1j * others) * obs).sum(axis=1)) / np.maximum(obs.sum(axis=1), 1)
+        first = np.isnan(self.sync)
+        a = np.minimum(dt / p["sync_time_s"], 1.0)
+        self.sync = np.where(ok, np.where(first, r, self.sync + a * (r - self.sync)), self.sync)
+        g = np.clip((p["sync_low"] + p["sync_width"] - self.sync) / p["sync_width"], 0.0, 1.0)
+        self.gate = np.where(self._gated, np.where(np.isnan(g), 1.0, g), 1.0)
 
     def _estimate(self, x, v, omega_hat, ok, dt) -> None:
         p = self._p
@@ -215,7 +246,7 @@ class LeadSeekingController:
         gain = np.where(floor, np.sqrt(np.maximum(v2 - n2, 0.0)) / np.maximum(np.abs(self._X), 1e-9),
                         np.abs(H))
         self.response_gain = np.where(live, gain, self.response_gain)
-        target = (p["kappa"] * np.maximum(omega_hat, 0.0) * self.lag_s
+        target = (self.gate * p["kappa"] * np.maximum(omega_hat, 0.0) * self.lag_s
                   / (1.0 + (self.response_gain / p["coupling_scale"]) ** 2))
         self.target = np.where(live, np.clip(target, p["lead_min"], p["lead_max"]), self.target)
         self.lead = np.where(live, self.lead + (dt / p["lead_time_s"]) * (self.target - self.lead), self.lead)

@@ -18,7 +18,7 @@ import torch
 
 from chronos_py.core.avatars import ACTIONS
 
-from .kinds import INPUT_CONTRACTS, KIND_LEAD, KIND_PAPER
+from .kinds import INPUT_CONTRACTS, KIND_PAPER, LEAD_KINDS
 
 METADATA_VERSION = 1
 
@@ -62,6 +62,27 @@ class LeadLaw(torch.nn.Module):
         return (x[:, 2] + self.gain * e).unsqueeze(1)
 
 
+class SyncLeadLaw(torch.nn.Module):
+    """The ``ca_lead_sync_v1`` module: (B, 5) [arg q_a, 1 - |q_a|, omega_hat, delta, g] -> (B, 1)
+    omega_a = omega_hat + g * gain * wrap(delta - arg q_a) (rad/s); g in [0, 1] is the synchrony gate."""
+
+    def __init__(self, gain: float):
+        super().__init__()
+        self.register_buffer("gain", torch.tensor([float(gain)], dtype=torch.float32))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        e = x[:, 3] - x[:, 0]
+        e = -(torch.remainder(-e + torch.pi, 2.0 * torch.pi) - torch.pi)  # wrap to (-pi, pi]
+        return (x[:, 2] + x[:, 4] * self.gain * e).unsqueeze(1)
+
+
+def lead_law_module(kind: str, gain: float) -> torch.nn.Module:
+    """The module of a lead kind (``ca_lead_v1`` or ``ca_lead_sync_v1``) with tracking ``gain`` (1/s)."""
+    if kind not in LEAD_KINDS:
+        raise ValueError(f"{kind!r} is not a lead kind ({', '.join(LEAD_KINDS)})")
+    return LeadLaw(gain) if kind == LEAD_KINDS[0] else SyncLeadLaw(gain)
+
+
 def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],
                    normalization: str, training_config: dict, seed: int, name: str,
                    input_contract: dict | None = None, evaluation: dict | None = None,
@@ -69,9 +90,9 @@ def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[flo
                    lead_params: dict | None = None) -> dict:
     contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
     contract.update(input_contract or {})
-    if kind == KIND_LEAD:
+    if kind in LEAD_KINDS:
         if lead_params is None:
-            raise ValueError("a ca_lead_v1 policy needs lead_params")
+            raise ValueError(f"a {kind} policy needs lead_params")
         # a lead policy has no discrete actions; its lead_params take their place
         specific = {"lead_params": lead_params}
     else:

@@ -21,6 +21,12 @@ omega_a (rad/s, before the omega bounds). The lead follows the loop lag the avat
 the humans' response to a small phase dither, with the parameters in the metadata field ``lead_params``
 (:class:`chronos_py.core.lead.LeadParams`); the module holds the tracking law
 omega_a = omega_hat + gain * wrap(delta - arg q_a) with the same ``gain``. No ``actions``.
+
+``ca_lead_sync_v1`` (delay-compensating with a synchrony gate, issue 10): input (B, 5) = the
+``ca_lead_v1`` input followed by g (in [0, 1], the synchrony gate: 1 in a poorly synchronized group,
+0 in one whose observed humans' averaged order parameter is above ``sync_low + sync_width``);
+output (B, 1) = omega_a = omega_hat + g * gain * wrap(delta - arg q_a). ``lead_params.sync_gate``
+is 1 (and 0 for ``ca_lead_v1``); with g = 0 the avatar is exactly the naive avatar.
 """
 
 from __future__ import annotations
@@ -35,7 +41,10 @@ from chronos_py.core.avatars import (ACTIONS, OMEGA_BOUNDS, CAController, QFunct
 KIND_PAPER = "ca_dqn_v1"
 KIND_HISTORY = "ca_dqn_hist_v1"
 KIND_LEAD = "ca_lead_v1"
-KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD)
+KIND_LEAD_SYNC = "ca_lead_sync_v1"
+KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC)
+#: the kinds whose module is a tracking law driven by chronos_py.core.lead (metadata lead_params)
+LEAD_KINDS: tuple[str, ...] = (KIND_LEAD, KIND_LEAD_SYNC)
 DQN_KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
 
 INPUT_CONTRACTS: dict[str, str] = {
@@ -46,6 +55,9 @@ INPUT_CONTRACTS: dict[str, str] = {
                   "missing history repeats the oldest available; output (B, 11) Q-values",
     KIND_LEAD: "float32 (B, 4) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad)]; "
                "output (B, 1) omega_a (rad/s); lead from the measured loop lag (lead_params)",
+    KIND_LEAD_SYNC: "float32 (B, 5) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad), "
+                    "g (synchrony gate, 0..1)]; output (B, 1) omega_a = omega_hat + g * gain * "
+                    "wrap(delta - arg q_a) (rad/s); lead and gate from lead_params",
 }
 
 
@@ -53,7 +65,7 @@ def output_dim(kind: str) -> int:
     """Number of outputs per state of a policy of ``kind``: 11 Q-values, or 1 frequency."""
     if kind in DQN_KINDS:
         return 11
-    if kind == KIND_LEAD:
+    if kind in LEAD_KINDS:
         return 1
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
@@ -66,6 +78,8 @@ def input_dim(kind: str, contract: dict | None = None) -> int:
         return 3 * int((contract or {}).get("history_length", 0))
     if kind == KIND_LEAD:
         return 4
+    if kind == KIND_LEAD_SYNC:
+        return 5
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
 
@@ -139,7 +153,7 @@ def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
     """The avatar controller for a policy of ``kind`` (core controller protocol).
 
     ``q_function`` is the module as a numpy callable (B, input_dim) -> (B, output_dim)."""
-    if kind == KIND_LEAD:
+    if kind in LEAD_KINDS:
         from chronos_py.core.lead import LeadParams, LeadSeekingController
 
         return LeadSeekingController(LeadParams.from_dict(lead_params or {}), bounds=bounds,

@@ -16,7 +16,8 @@ random numbers): ``n_humans`` humans on a ring or complete graph, per-edge gain 
 centre and spread uniform, per-step jitter uniform in ``jitter_std``, a reaction delay per human
 (not told to the avatar): the group's delay uniform in ``delay_seconds`` plus a per-human offset
 uniform in +-``delay_spread_s`` (``None``: every human's delay uniform in ``delay_seconds``), random
-initial phases. The fitness of a
+initial phases; with ``outlier_probability`` one member's mean frequency is replaced by the centre
++- U[``outlier_offset``] (at least 0.5 rad/s). The fitness of a
 candidate is computed against the naive avatar on the same groups and noise:
 ``mean(d) + loss_weight * mean(min(d, 0))`` with d = <r_net>(candidate) - <r_net>(naive) per group,
 so a candidate is punished for every group where it does worse than the naive avatar.
@@ -48,6 +49,10 @@ SEARCH_SPACE: dict[str, tuple[str, float, float]] = {
     # the estimate's safeguards (useful when the avatar sees estimated, noisy phases)
     "dither_min": ("lin", 0.0, 0.3),
     "min_snr": ("lin", 0.0, 6.0),
+    # the synchrony gate (sync_gate: 1 in ``fixed``; kind ca_lead_sync_v1)
+    "sync_low": ("lin", 0.2, 0.95),
+    "sync_width": ("log", 0.02, 0.5),
+    "sync_time_s": ("log", 1.0, 30.0),
 }
 #: what is searched unless a config says otherwise (the order fixes the search's random stream)
 DEFAULT_SEARCH = ("gain", "dither", "dither_response", "dither_period_s", "response_time_s", "kappa",
@@ -92,6 +97,11 @@ class LeadTrainConfig:
     observation: str = "true"
     amplitude: list = field(default_factory=lambda: [2.5, 3.5])          # half-cycle amplitudes (screen units)
     motor_noise_std: list = field(default_factory=lambda: [0.0, 0.1])    # position noise std per group
+    # with this probability a group has one outlier: a member whose mean frequency is the centre
+    # +- U[outlier_offset] rad/s (sign at random) instead - as in real groups (Alderisio group 1 has
+    # one member 1.4 rad/s below the others, Calabrese 2022 one 4.7 above its median)
+    outlier_probability: float = 0.0
+    outlier_offset: list = field(default_factory=lambda: [1.0, 3.0])  # rad/s
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,7 +113,7 @@ class LeadTrainConfig:
         if cfg.algorithm != "cem_lead":
             raise ValueError(f"algorithm must be 'cem_lead', got {cfg.algorithm!r}")
         for key in ("coupling", "omega_center", "omega_spread", "jitter_std", "delay_seconds",
-                    "amplitude", "motor_noise_std"):
+                    "amplitude", "motor_noise_std", "outlier_offset"):
             v = getattr(cfg, key)
             if not (isinstance(v, list) and len(v) == 2 and v[0] <= v[1]):
                 raise ValueError(f"{key} must be [low, high] with low <= high, got {v!r}")
@@ -115,6 +125,8 @@ class LeadTrainConfig:
             raise ValueError(f"search must be distinct names from {', '.join(SEARCH_SPACE)}; got {cfg.search!r}")
         if cfg.observation not in OBSERVATIONS:
             raise ValueError(f"observation must be one of {OBSERVATIONS}, got {cfg.observation!r}")
+        if not 0.0 <= cfg.outlier_probability <= 1.0:
+            raise ValueError(f"outlier_probability must be in [0, 1], got {cfg.outlier_probability!r}")
         if cfg.population < 2 or not 0 < cfg.elite_fraction <= 1:
             raise ValueError("population must be >= 2 and elite_fraction in (0, 1]")
         return cfg
@@ -172,6 +184,12 @@ def draw_groups(cfg: LeadTrainConfig, n: int, count: int, rng: np.random.Generat
         groups.amp_pos = rng.uniform(*cfg.amplitude, size=(count, n))
         groups.amp_neg = rng.uniform(*cfg.amplitude, size=(count, n))
         groups.motor_noise = rng.uniform(*cfg.motor_noise_std, size=count)
+    if cfg.outlier_probability > 0:  # drawn after everything: configs without outliers keep their stream
+        has = rng.uniform(size=count) < cfg.outlier_probability
+        who = rng.integers(n, size=count)
+        offset = rng.uniform(*cfg.outlier_offset, size=count) * rng.choice([-1.0, 1.0], size=count)
+        rows = np.flatnonzero(has)
+        means[rows, who[rows]] = np.maximum(center[rows, 0] + offset[rows], 0.5)  # a slow person, not a reversed one
     return groups
 
 

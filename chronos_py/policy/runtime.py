@@ -23,14 +23,14 @@ from chronos_py.core.avatars import ACTIONS
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
-from .kinds import DQN_KINDS, KIND_LEAD, KINDS, input_dim, make_controller, output_dim
+from .kinds import DQN_KINDS, KIND_LEAD_SYNC, KINDS, LEAD_KINDS, input_dim, make_controller, output_dim
 
 REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bounds",
                                     "coupling_normalization", "training_config", "seed",
                                     "git_commit")
 # per kind, on top of REQUIRED_FIELDS
 KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hist_v1": ("actions",),
-                                           KIND_LEAD: ("lead_params",)}
+                                           **{k: ("lead_params",) for k in LEAD_KINDS}}
 
 
 class PolicyError(ValueError):
@@ -54,13 +54,17 @@ def validate_metadata(meta: object, where: Path) -> dict:
     missing = [k for k in KIND_FIELDS.get(kind, ()) if k not in meta]
     if missing:
         _fail(where, f"metadata of a {kind} policy lacks field(s) {', '.join(missing)}")
-    if kind == KIND_LEAD:
+    if kind in LEAD_KINDS:
         from chronos_py.core.lead import LeadParams
 
         try:
-            LeadParams.from_dict(meta["lead_params"]).validate()
+            params = LeadParams.from_dict(meta["lead_params"]).validate()
         except (TypeError, ValueError, AttributeError) as exc:
             _fail(where, f"lead_params invalid: {exc}")
+        gated = bool(np.all(np.asarray(params.sync_gate) > 0))
+        if gated != (kind == KIND_LEAD_SYNC):
+            _fail(where, f"lead_params.sync_gate = {params.sync_gate} does not fit kind {kind!r} "
+                         f"(1 for {KIND_LEAD_SYNC}, 0 otherwise)")
     contract = meta["input_contract"]
     if not isinstance(contract, dict):
         _fail(where, "input_contract must be an object")
@@ -135,7 +139,7 @@ class Policy:
     def q_values(self, xi: np.ndarray) -> np.ndarray:
         """The module's output (B, output_dim) float32 for inputs ``xi`` (B, input_dim) (or
         (input_dim,) -> (1, output_dim)): Q-values (B, 11) for the DQN kinds, omega_a (B, 1) for
-        ``ca_lead_v1``."""
+        the lead kinds."""
         import torch
 
         x = np.asarray(xi, dtype=np.float32)
@@ -192,7 +196,7 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
     if out.shape != (2, pol.output_dim):
         _fail(p, f"module returns shape {out.shape[1:]} per state, a {pol.kind} policy must give "
                  f"{pol.output_dim}")
-    if pol.kind == KIND_LEAD:
+    if pol.kind in LEAD_KINDS:
         _check_lead_module(pol)
     return pol
 
@@ -204,10 +208,16 @@ def _check_lead_module(pol: Policy) -> None:
 
     gain = float(np.mean(LeadParams.from_dict(pol.metadata["lead_params"]).gain))
     rng = np.random.default_rng(0)
-    x = np.column_stack([rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 1, 16),
-                         rng.uniform(0, 10, 16), rng.uniform(-0.5, 2.0, 16)]).astype(np.float32)
-    want = x[:, 2].astype(float) + gain * wrap(x[:, 3].astype(float) - x[:, 0].astype(float))
+    cols = [rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 1, 16), rng.uniform(0, 10, 16),
+            rng.uniform(-0.5, 2.0, 16)]
+    gated = pol.kind == KIND_LEAD_SYNC
+    if gated:
+        cols.append(np.r_[0.0, 1.0, rng.uniform(0, 1, 14)])
+    x = np.column_stack(cols).astype(np.float32)
+    g = x[:, 4].astype(float) if gated else 1.0
+    want = x[:, 2].astype(float) + g * gain * wrap(x[:, 3].astype(float) - x[:, 0].astype(float))
     got = pol.q_values(x)[:, 0].astype(float)
     if not np.allclose(got, want, atol=1e-3):
-        _fail(pol.path, f"module disagrees with omega_hat + gain * wrap(delta - arg q_a) for "
+        law = "omega_hat + g * gain * wrap(delta - arg q_a)" if gated else "omega_hat + gain * wrap(delta - arg q_a)"
+        _fail(pol.path, f"module disagrees with {law} for "
                         f"lead_params.gain = {gain:.4g} (max error {np.max(np.abs(got - want)):.3g} rad/s)")

@@ -150,6 +150,6 @@ class AvatarHost:
             out.q_values = [float(v) for v in np.asarray(self.controller.last_q)[0]]
             out.xi = [float(v) for v in np.asarray(self.controller.last_xi)[0]]
         elif k and getattr(self.controller, "last_xi", None) is not None:
-            # a ca_lead_v1 avatar: xi = [arg q_a, 1 - |q_a|, omega_hat, delta] of the last substep
+            # a lead avatar: xi = [arg q_a, 1 - |q_a|, omega_hat, delta (, g)] of the last substep
             out.xi = [float(v) for v in np.asarray(self.controller.last_xi)[0]]
         return out

@@ -316,7 +316,7 @@ class Coordinator:
         self.counts: Counter = Counter()
         self._last_stats_ns = 0
         self._policy_cache: dict[str, object] = {}
-        # the last controller of each delay-compensating (ca_lead_v1) policy, whose adapted lead the
+        # the last controller of each delay-compensating (lead kind) policy, whose adapted lead the
         # next trial with that policy starts from: the people's reaction delays do not change
         # between the trials of a session
         self._lead_memory: dict[str, object] = {}

@@ -185,3 +185,63 @@ def test_hold_implausible_keeps_the_lag_when_noise_gives_no_lag():
     quiet_hold = _lag_trace(LeadParams(**base, hold_implausible=1.0), phase_noise=0.1)
     assert abs(np.median(quiet_zero) - np.median(quiet_hold)) < 0.01
     assert np.median(quiet_hold) == pytest.approx(0.2, abs=0.06)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 10_000), n=st.integers(1, 6))
+def test_a_closed_synchrony_gate_is_exactly_the_naive_avatar(seed, n):
+    """sync_gate on with r_bar always above sync_low + sync_width (g = 0): the naive avatar,
+    whatever the tracking gain, lead and dither."""
+    rng = np.random.default_rng(seed)
+    gated = LeadSeekingController(LeadParams(gain=8.0, dither=0.3, lead0=1.0, sync_gate=1.0,
+                                             sync_low=-0.5, sync_width=0.1))
+    naive = NaiveController()
+    gated.reset(3)
+    naive.reset(3)
+    theta = rng.uniform(-np.pi, np.pi, (3, n + 1))
+    observed = np.r_[np.ones(n, bool), False]
+    for _ in range(50):
+        theta = wrap(theta + 0.01 * rng.uniform(2, 6, theta.shape))
+        np.testing.assert_array_equal(gated.step(theta, observed, 0.01), naive.step(theta, observed, 0.01))
+    assert gated.gate.tolist() == [0.0] * 3
+
+
+def test_an_open_synchrony_gate_is_the_ungated_law():
+    """g = 1 (r_bar always below sync_low): the same frequencies and lead as without the gate."""
+    rng = np.random.default_rng(4)
+    base = dict(gain=5.0, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=0.5)
+    gated = LeadSeekingController(LeadParams(**base, sync_gate=1.0, sync_low=1.5))
+    plain = LeadSeekingController(LeadParams(**base))
+    gated.reset(2)
+    plain.reset(2)
+    theta = rng.uniform(-np.pi, np.pi, (2, 5))
+    obs = np.r_[np.ones(4, bool), False]
+    for _ in range(400):
+        theta = wrap(theta + 0.01 * rng.uniform(3, 5, theta.shape))
+        np.testing.assert_array_equal(gated.step(theta, obs, 0.01), plain.step(theta, obs, 0.01))
+    np.testing.assert_array_equal(gated.lead, plain.lead)
+    assert gated.gate.tolist() == [1.0, 1.0]
+
+
+def test_the_gate_follows_the_averaged_order_parameter():
+    """r_bar is the observed humans' |mean e^{i theta}| averaged over sync_time_s; g is linear
+    between sync_low (1) and sync_low + sync_width (0)."""
+    p = LeadParams(sync_gate=1.0, sync_low=0.4, sync_width=0.4, sync_time_s=0.5)
+    c = LeadSeekingController(p)
+    c.reset(2)
+    # row 0: three humans in phase (r = 1); row 1: spread over 2 pi / 3 (r = 0); the avatar unobserved
+    theta = np.array([[0.3, 0.3, 0.3, 2.0], [0.0, 2 * np.pi / 3, -2 * np.pi / 3, 2.0]])
+    obs = np.array([True, True, True, False])
+    for _ in range(300):
+        theta = wrap(theta + 0.04)
+        c.step(theta, obs, 0.01)
+    np.testing.assert_allclose(c.sync, [1.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(c.gate, [0.0, 1.0])
+    # half-synchronized: r = |1 + 1 + e^{i pi}| / 3 = 1/3 -> r_bar relaxes there with time constant 0.5 s
+    theta = np.array([[0.0, 0.0, np.pi, 2.0]] * 2)
+    for _ in range(50):  # 0.5 s: one time constant
+        theta = wrap(theta + 0.04)
+        c.step(theta, obs, 0.01)
+    want0 = 1 / 3 + (1 - 1 / 3) * (1 - 0.01 / 0.5) ** 50
+    assert c.sync[0] == pytest.approx(want0, abs=1e-9)
+    assert c.gate[0] == pytest.approx(np.clip((0.8 - want0) / 0.4, 0, 1), abs=1e-9)

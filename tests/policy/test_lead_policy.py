@@ -6,6 +6,7 @@ import subprocess
 import sys
 
 import numpy as np
+import torch
 import pytest
 
 from chronos_py.core.angles import wrap
@@ -141,3 +142,71 @@ def test_training_groups_share_a_delay_with_individual_spread():
     assert np.ptp(g.delay_steps.mean(axis=1)) > 15  # the groups' delays cover the range
     indep = draw_groups(LeadTrainConfig(delay_spread_s=None), 7, 50, np.random.default_rng(0))
     assert (indep.delay_steps.max(axis=1) - indep.delay_steps.min(axis=1)).mean() > 15
+
+
+SYNC_PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=1.0,
+                         lead0=0.3, sync_gate=1.0, sync_low=0.3, sync_width=0.4, sync_time_s=0.5)
+
+
+def _save_sync(tmp_path, params=SYNC_PARAMS, kind="ca_lead_sync_v1", module=None):
+    from chronos_py.policy.export import SyncLeadLaw
+
+    meta = build_metadata(kind=kind, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={"algorithm": "cem_lead"}, seed=1, name="sync",
+                          lead_params=params.to_dict())
+    return save_policy(module if module is not None else SyncLeadLaw(params.gain), tmp_path / "sync.pt", meta)
+
+
+def test_sync_gated_law_round_trips_and_matches_the_numpy_controller(tmp_path):
+    """ca_lead_sync_v1: a real TorchScript file, the gate as its fifth input; the controller built
+    from it runs like the numpy law, gate included (rows that synchronize close it)."""
+    path, _ = _save_sync(tmp_path)
+    pol = load_policy(path)
+    assert pol.kind == "ca_lead_sync_v1" and pol.input_dim == 5 and pol.output_dim == 1
+    x = np.array([[0.5, 0.1, 4.0, 1.5, 0.25], [0.5, 0.1, 4.0, 1.5, 0.0]], np.float32)
+    np.testing.assert_allclose(pol.q_values(x)[:, 0], [4.0 + 0.25 * 2.0 * 1.0, 4.0], atol=1e-5)
+
+    rng = np.random.default_rng(1)
+    ctrl_pt, ctrl_np = pol.make_controller(), LeadSeekingController(SYNC_PARAMS)
+    ctrl_pt.reset(4)
+    ctrl_np.reset(4)
+    theta = rng.uniform(-np.pi, np.pi, (4, 6))
+    theta[:2, :5] = 0.2  # two rows in phase: their gate closes
+    obs = np.r_[np.ones(5, bool), False]
+    for _ in range(400):
+        speeds = np.where(np.arange(4)[:, None] < 2, 4.0, rng.uniform(3, 5, theta.shape))
+        theta = wrap(theta + 0.01 * speeds)
+        np.testing.assert_allclose(ctrl_pt.step(theta, obs, 0.01), ctrl_np.step(theta, obs, 0.01), atol=1e-4)
+    assert ctrl_pt.last_xi.shape == (4, 5)
+    np.testing.assert_allclose(ctrl_pt.gate, ctrl_np.gate)
+    assert ctrl_pt.gate[:2].tolist() == [0.0, 0.0] and np.all(ctrl_pt.gate[2:] > 0)
+
+
+def test_sync_gate_must_fit_the_kind_and_the_module_must_use_the_gate(tmp_path):
+    from dataclasses import replace
+
+    path, _ = _save_sync(tmp_path, params=replace(SYNC_PARAMS, sync_gate=0.0))
+    with pytest.raises(PolicyError, match="sync_gate"):
+        load_policy(path)
+    path, _ = _save(tmp_path, params=replace(PARAMS, sync_gate=1.0))
+    with pytest.raises(PolicyError, match="sync_gate"):
+        load_policy(path)
+
+    class IgnoresGate(torch.nn.Module):  # the ungated law on a 5-wide input
+        def forward(self, x: torch.Tensor) -> torch.Tensor:
+            e = x[:, 3] - x[:, 0]
+            e = -(torch.remainder(-e + torch.pi, 2.0 * torch.pi) - torch.pi)
+            return (x[:, 2] + 2.0 * e).unsqueeze(1)
+
+    path, _ = _save_sync(tmp_path, module=IgnoresGate())
+    with pytest.raises(PolicyError, match="g \\* gain"):
+        load_policy(path)
+
+
+def test_trainer_searches_the_gate_and_writes_its_kind(tmp_path):
+    cfg = {**TINY, "search": ["kappa", "sync_low", "sync_width", "sync_time_s"],
+           "fixed": {**LeadTrainConfig().fixed, "sync_gate": 1.0}}
+    res = train_lead(LeadTrainConfig(**cfg), progress=False)
+    assert res.params.sync_gate == 1.0
+    assert set(res.history[-1]["mean"]) == {"kappa", "sync_low", "sync_width", "sync_time_s"}
+    assert res.params.sync_low != LeadParams().sync_low  # moved by the search
