@@ -17,7 +17,8 @@ centre and spread uniform, per-step jitter uniform in ``jitter_std``, a reaction
 (not told to the avatar): the group's delay uniform in ``delay_seconds`` plus a per-human offset
 uniform in +-``delay_spread_s`` (``None``: every human's delay uniform in ``delay_seconds``), random
 initial phases; with ``outlier_probability`` one member's mean frequency is replaced by the centre
-+- U[``outlier_offset``] (at least 0.5 rad/s). The fitness of a
++- U[``outlier_offset``] (at least 0.5 rad/s), the others' half-spread optionally redrawn from
+``outlier_cluster_spread``. The fitness of a
 candidate is computed against the naive avatar on the same groups and noise:
 ``mean(d) + loss_weight * mean(min(d, 0))`` with d = <r_net>(candidate) - <r_net>(naive) per group,
 so a candidate is punished for every group where it does worse than the naive avatar.
@@ -102,6 +103,9 @@ class LeadTrainConfig:
     # one member 1.4 rad/s below the others, Calabrese 2022 one 4.7 above its median)
     outlier_probability: float = 0.0
     outlier_offset: list = field(default_factory=lambda: [1.0, 3.0])  # rad/s
+    # None: the other members keep their spread; [lo, hi]: in a group with an outlier the others'
+    # half-spread is redrawn from U[lo, hi] rad/s (a tight group and one who differs, like group 1)
+    outlier_cluster_spread: list | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -113,13 +117,23 @@ class LeadTrainConfig:
         if cfg.algorithm != "cem_lead":
             raise ValueError(f"algorithm must be 'cem_lead', got {cfg.algorithm!r}")
         for key in ("coupling", "omega_center", "omega_spread", "jitter_std", "delay_seconds",
-                    "amplitude", "motor_noise_std", "outlier_offset"):
+                    "amplitude", "motor_noise_std", "outlier_offset", "outlier_cluster_spread"):
             v = getattr(cfg, key)
+            if v is None and key == "outlier_cluster_spread":
+                continue
             if not (isinstance(v, list) and len(v) == 2 and v[0] <= v[1]):
                 raise ValueError(f"{key} must be [low, high] with low <= high, got {v!r}")
         bad = set(cfg.init_mean) - {f.name for f in fields(LeadParams)}
         if bad:
             raise ValueError(f"init_mean has unknown LeadParams field(s): {', '.join(sorted(bad))}")
+        for key in ("init_mean", "fixed"):  # e.g. YAML reads 1.0e9 (no exponent sign) as a string
+            bad = {k: v for k, v in getattr(cfg, key).items()
+                   if isinstance(v, bool) or not isinstance(v, (int, float))}
+            if bad:
+                raise ValueError(f"{key} values must be numbers; got {bad!r}")
+        bad = set(cfg.fixed) - {f.name for f in fields(LeadParams)}
+        if bad:
+            raise ValueError(f"fixed has unknown LeadParams field(s): {', '.join(sorted(bad))}")
         unknown = [k for k in cfg.search if k not in SEARCH_SPACE]
         if unknown or not cfg.search or len(set(cfg.search)) != len(cfg.search):
             raise ValueError(f"search must be distinct names from {', '.join(SEARCH_SPACE)}; got {cfg.search!r}")
@@ -189,6 +203,10 @@ def draw_groups(cfg: LeadTrainConfig, n: int, count: int, rng: np.random.Generat
         who = rng.integers(n, size=count)
         offset = rng.uniform(*cfg.outlier_offset, size=count) * rng.choice([-1.0, 1.0], size=count)
         rows = np.flatnonzero(has)
+        if cfg.outlier_cluster_spread is not None:
+            tight = rng.uniform(*cfg.outlier_cluster_spread, size=count)
+            frac = (means - center) / spread  # each member's place in U[-1, 1], kept
+            means[rows] = center[rows] + tight[rows, None] * frac[rows]
         means[rows, who[rows]] = np.maximum(center[rows, 0] + offset[rows], 0.5)  # a slow person, not a reversed one
     return groups
 

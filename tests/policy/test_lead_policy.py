@@ -91,6 +91,10 @@ def test_trainer_config_errors_name_the_field():
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "search": ["gain", "gian"]})
     with pytest.raises(ValueError, match="observation must be one of"):
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "observation": "noisy"})
+    with pytest.raises(ValueError, match="fixed values must be numbers"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "fixed": {"coupling_scale": "1.0e9"}})
+    with pytest.raises(ValueError, match="fixed has unknown"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "fixed": {"kapa": 1.0}})
     with pytest.raises(ValueError, match="motor_noise_std"):
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "motor_noise_std": [0.1]})
 
@@ -210,3 +214,31 @@ def test_trainer_searches_the_gate_and_writes_its_kind(tmp_path):
     assert res.params.sync_gate == 1.0
     assert set(res.history[-1]["mean"]) == {"kappa", "sync_low", "sync_width", "sync_time_s"}
     assert res.params.sync_low != LeadParams().sync_low  # moved by the search
+
+
+def test_outlier_groups_replace_one_member_and_keep_the_other_draws():
+    from chronos_py.policy.lead_trainer import draw_groups
+
+    plain = draw_groups(LeadTrainConfig(), 7, 200, np.random.default_rng(5))
+    out = draw_groups(LeadTrainConfig(outlier_probability=0.5, outlier_offset=[1.0, 3.0]), 7, 200,
+                      np.random.default_rng(5))
+    np.testing.assert_array_equal(plain.K, out.K)
+    np.testing.assert_array_equal(plain.delay_steps, out.delay_steps)
+    changed = (plain.means != out.means).sum(axis=1)
+    assert set(changed.tolist()) <= {0, 1} and 70 < changed.sum() < 130  # one member in about half
+    assert np.all(out.means[plain.means != out.means] >= 0.5)  # a slow person, never a reversed one
+    with pytest.raises(ValueError, match="outlier_probability"):
+        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "outlier_probability": 1.5})
+
+
+def test_outlier_groups_can_be_a_tight_cluster_and_one_who_differs():
+    from chronos_py.policy.lead_trainer import draw_groups
+
+    cfg = LeadTrainConfig(outlier_probability=1.0, outlier_offset=[2.0, 2.5], outlier_cluster_spread=[0.1, 0.2],
+                          omega_spread=[2.0, 3.0])
+    g = draw_groups(cfg, 7, 50, np.random.default_rng(8))
+    srt = np.sort(g.means, axis=1)
+    gaps = np.diff(srt, axis=1)
+    cluster_width = np.where(gaps[:, 0] > gaps[:, -1], srt[:, -1] - srt[:, 1], srt[:, -2] - srt[:, 0])
+    assert np.all(cluster_width <= 0.4 + 1e-9)  # six within 2 x 0.2 rad/s
+    assert np.all(np.maximum(gaps[:, 0], gaps[:, -1]) >= 2.0 - 0.2 - 1e-9)  # and one 2-2.5 from the centre
