@@ -4,7 +4,7 @@
 # its phase tracking and its lead scaled by g = clip((sync_low + sync_width - r_bar) / sync_width, 0, 1),
 # r_bar the observed humans' order parameter averaged over sync_time_s. A group that already holds
 # itself together (r_bar high) gets exactly the naive avatar; a poorly synchronized one the full lead.
-# The gate replaces ca_lead's shrink with the response gain (coupling_scale fixed huge = off).
+# The shrink of the lead with the humans' response gain G (coupling_scale) is kept and searched too.
 # Reproduce: chronos-train --config policies/ca_lead_sync.yaml --out policies/ca_lead_sync.pt
 # Same training groups, fitness and budget as policies/ca_lead.yaml (random groups, 5 or 7 humans,
 # ring or complete, per-edge gain 0.1-2 rad/s, the group's reaction delay U[0, 0.3] s + U[-0.05, 0.05] s
@@ -29,13 +29,13 @@ delay_seconds: [0.0, 0.3]
 delay_spread_s: 0.05
 loss_weight: 3.0
 search: [gain, dither, dither_response, dither_period_s, response_time_s, kappa, lead_time_s,
-         sync_low, sync_width, sync_time_s]
+         sync_low, sync_width, sync_time_s, coupling_scale]
 init_mean: {gain: 5.3, dither: 0.18, dither_response: 0.021, dither_period_s: 1.5,
             response_time_s: 18.0, kappa: 1.0, lead_time_s: 2.1,
-            sync_low: 0.7, sync_width: 0.1, sync_time_s: 5.0}
+            sync_low: 0.7, sync_width: 0.1, sync_time_s: 5.0, coupling_scale: 1.0}
 init_std: 0.3
 min_std: 0.03
 fixed: {lead0: 0.0, lead_min: 0.0, lead_max: 1.6, warmup_s: 5.0, max_lag_s: 0.6, naive_pole_rate: 30.0,
-        hold_implausible: 1.0, coupling_scale: 1.0e9, sync_gate: 1.0}
+        hold_implausible: 1.0, sync_gate: 1.0}
 eval_seconds: 300.0
 eval_jitter_std: 0.3

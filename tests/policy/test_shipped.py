@@ -28,13 +28,14 @@ def test_shipped_policy_loads_and_matches_its_config(name, kind):
     assert omega.shape == (2,) and np.all(np.abs(omega) <= 0.5 + 1e-12)  # one step from 0
 
 
-@pytest.mark.parametrize("name", ["ca_lead", "ca_lead_obs"])
-def test_shipped_lead_policy_matches_its_config_and_runs(name):
+@pytest.mark.parametrize("name,kind", [("ca_lead", "ca_lead_v1"), ("ca_lead_obs", "ca_lead_v1"),
+                                       ("ca_lead_sync", "ca_lead_sync_v1")])
+def test_shipped_lead_policy_matches_its_config_and_runs(name, kind):
     from chronos_py.core.lead import LeadParams, LeadSeekingController
     from chronos_py.policy.lead_trainer import LeadTrainConfig
 
     pol = load_policy(f"{name}.pt")
-    assert pol.kind == "ca_lead_v1" and pol.dt == 0.01 and pol.output_dim == 1
+    assert pol.kind == kind and pol.dt == 0.01 and pol.output_dim == 1
     cfg = LeadTrainConfig.from_dict(yaml.safe_load(resources.find("policies", f"{name}.yaml").read_text()))
     assert LeadTrainConfig.from_dict(dict(pol.metadata["training_config"], name=cfg.name)) == cfg
     assert pol.metadata["seed"] == cfg.seed
@@ -45,6 +46,7 @@ def test_shipped_lead_policy_matches_its_config_and_runs(name):
     ctrl.reset(2)
     omega = ctrl.step(np.tile(np.linspace(0, 1, 6), (2, 1)), np.array([True] * 5 + [False]), 0.01)
     assert omega.shape == (2,) and np.all(np.isfinite(omega))
+    assert (params.sync_gate == 1.0) == (kind == "ca_lead_sync_v1")
 
 
 def test_network_variant_of_the_lead_policy_differs_only_by_its_safeguards():
