@@ -207,6 +207,10 @@ class LeadSeekingController:
             cols = [x, xi[:, 1], omega_hat, self.delta] + ([self.gate] if np.any(self._gated) else [])
             feats = np.column_stack(cols).astype(np.float32)
             new = np.asarray(self.law(feats), float).reshape(-1)
+            if np.any(self._gated):
+                # the module works in float32: add its correction to omega_hat, so that g = 0 (a
+                # zero correction) leaves the naive avatar's frequency exact, not rounded to float32
+                new = omega_hat + (new - feats[:, 2].astype(float))
             self.last_xi = feats
         self.omega_a = np.where(any_obs, np.clip(new, *self.bounds), self.omega_a)
         return self.omega_a

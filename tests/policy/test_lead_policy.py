@@ -242,3 +242,22 @@ def test_outlier_groups_can_be_a_tight_cluster_and_one_who_differs():
     cluster_width = np.where(gaps[:, 0] > gaps[:, -1], srt[:, -1] - srt[:, 1], srt[:, -2] - srt[:, 0])
     assert np.all(cluster_width <= 0.4 + 1e-9)  # six within 2 x 0.2 rad/s
     assert np.all(np.maximum(gaps[:, 0], gaps[:, -1]) >= 2.0 - 0.2 - 1e-9)  # and one 2-2.5 from the centre
+
+
+def test_a_closed_gate_through_the_scripted_module_is_exactly_the_naive_avatar(tmp_path):
+    """The TorchScript law runs in float32; with g = 0 the avatar must still be the naive avatar
+    to the last bit (the bar compares it with the naive avatar)."""
+    from dataclasses import replace
+
+    from chronos_py.core.avatars import NaiveController
+
+    path, _ = _save_sync(tmp_path, params=replace(SYNC_PARAMS, sync_low=-0.5, sync_width=0.1))
+    ctrl, naive = load_policy(path).make_controller(), NaiveController()
+    ctrl.reset(3)
+    naive.reset(3)
+    rng = np.random.default_rng(2)
+    theta = rng.uniform(-np.pi, np.pi, (3, 6))
+    obs = np.r_[np.ones(5, bool), False]
+    for _ in range(200):
+        theta = wrap(theta + 0.01 * rng.uniform(3, 5, theta.shape))
+        np.testing.assert_array_equal(ctrl.step(theta, obs, 0.01), naive.step(theta, obs, 0.01))

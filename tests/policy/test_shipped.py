@@ -29,7 +29,7 @@ def test_shipped_policy_loads_and_matches_its_config(name, kind):
 
 
 @pytest.mark.parametrize("name,kind", [("ca_lead", "ca_lead_v1"), ("ca_lead_obs", "ca_lead_v1"),
-                                       ("ca_lead_sync", "ca_lead_sync_v1")])
+                                       ("ca_lead_sync", "ca_lead_sync_v1"), ("ca_lead_sync_obs", "ca_lead_sync_v1")])
 def test_shipped_lead_policy_matches_its_config_and_runs(name, kind):
     from chronos_py.core.lead import LeadParams, LeadSeekingController
     from chronos_py.policy.lead_trainer import LeadTrainConfig
