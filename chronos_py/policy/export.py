@@ -49,38 +49,31 @@ def script_module(module: torch.nn.Module) -> torch.jit.ScriptModule:
 
 
 class LeadLaw(torch.nn.Module):
-    """The ``ca_lead_v1`` module: (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta] -> (B, 1) omega_a,
-    omega_a = omega_hat + gain * wrap(delta - arg q_a) (rad/s), wrap to (-pi, pi]."""
+    """The module of the lead kinds, omega_a (B, 1) in rad/s, wrap to (-pi, pi]:
 
-    def __init__(self, gain: float):
+    * ``ca_lead_v1`` (``gated=False``): (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta],
+      omega_a = omega_hat + gain * wrap(delta - arg q_a);
+    * ``ca_lead_sync_v1`` (``gated=True``): (B, 5) [..., g], omega_a = omega_hat + g * gain *
+      wrap(delta - arg q_a), with g in [0, 1] the synchrony gate."""
+
+    def __init__(self, gain: float, gated: bool = False):
         super().__init__()
         self.register_buffer("gain", torch.tensor([float(gain)], dtype=torch.float32))
+        self.gated = bool(gated)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         e = x[:, 3] - x[:, 0]
         e = -(torch.remainder(-e + torch.pi, 2.0 * torch.pi) - torch.pi)  # wrap to (-pi, pi]
+        if self.gated:
+            e = x[:, 4] * e
         return (x[:, 2] + self.gain * e).unsqueeze(1)
-
-
-class SyncLeadLaw(torch.nn.Module):
-    """The ``ca_lead_sync_v1`` module: (B, 5) [arg q_a, 1 - |q_a|, omega_hat, delta, g] -> (B, 1)
-    omega_a = omega_hat + g * gain * wrap(delta - arg q_a) (rad/s); g in [0, 1] is the synchrony gate."""
-
-    def __init__(self, gain: float):
-        super().__init__()
-        self.register_buffer("gain", torch.tensor([float(gain)], dtype=torch.float32))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        e = x[:, 3] - x[:, 0]
-        e = -(torch.remainder(-e + torch.pi, 2.0 * torch.pi) - torch.pi)  # wrap to (-pi, pi]
-        return (x[:, 2] + x[:, 4] * self.gain * e).unsqueeze(1)
 
 
 def lead_law_module(kind: str, gain: float) -> torch.nn.Module:
     """The module of a lead kind (``ca_lead_v1`` or ``ca_lead_sync_v1``) with tracking ``gain`` (1/s)."""
     if kind not in LEAD_KINDS:
         raise ValueError(f"{kind!r} is not a lead kind ({', '.join(LEAD_KINDS)})")
-    return LeadLaw(gain) if kind == LEAD_KINDS[0] else SyncLeadLaw(gain)
+    return LeadLaw(gain, gated=kind != LEAD_KINDS[0])
 
 
 def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],

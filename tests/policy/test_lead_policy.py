@@ -153,12 +153,10 @@ SYNC_PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=1.0, response_tim
 
 
 def _save_sync(tmp_path, params=SYNC_PARAMS, kind="ca_lead_sync_v1", module=None):
-    from chronos_py.policy.export import SyncLeadLaw
-
     meta = build_metadata(kind=kind, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
                           training_config={"algorithm": "cem_lead"}, seed=1, name="sync",
                           lead_params=params.to_dict())
-    return save_policy(module if module is not None else SyncLeadLaw(params.gain), tmp_path / "sync.pt", meta)
+    return save_policy(module if module is not None else LeadLaw(params.gain, gated=True), tmp_path / "sync.pt", meta)
 
 
 def test_sync_gated_law_round_trips_and_matches_the_numpy_controller(tmp_path):
