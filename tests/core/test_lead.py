@@ -15,19 +15,28 @@ from chronos_py.core.simulation import simulate_group
 NAIVE_LIKE = dict(gain=0.0, dither=0.0, lead0=0.0)
 
 
-@settings(max_examples=25, deadline=None)
+# gain and dither off, or the synchrony gate closed (r_bar always above sync_low + sync_width,
+# g = 0) whatever the gain, lead and dither: both are the naive avatar, bit for bit
+NAIVE_LIMITS = {"no tracking": LeadParams(**NAIVE_LIKE),
+                "closed gate": LeadParams(gain=8.0, dither=0.3, lead0=1.0, sync_gate=1.0, sync_low=-0.5,
+                                          sync_width=0.1)}
+
+
+@pytest.mark.parametrize("limit", list(NAIVE_LIMITS))
+@settings(max_examples=20, deadline=None)
 @given(seed=st.integers(0, 10_000), n=st.integers(1, 6))
-def test_without_tracking_and_seeking_it_is_the_naive_avatar(seed, n):
+def test_naive_limits_are_the_naive_avatar(limit, seed, n):
     rng = np.random.default_rng(seed)
-    lead = LeadSeekingController(LeadParams(**NAIVE_LIKE))
+    lead = LeadSeekingController(NAIVE_LIMITS[limit])
     naive = NaiveController()
     lead.reset(3)
     naive.reset(3)
     theta = rng.uniform(-np.pi, np.pi, (3, n + 1))
     observed = np.r_[np.ones(n, bool), False]
-    for _ in range(20):
+    for _ in range(50):
         theta = wrap(theta + 0.01 * rng.uniform(2, 6, theta.shape))
-        np.testing.assert_allclose(lead.step(theta, observed, 0.01), naive.step(theta, observed, 0.01))
+        np.testing.assert_array_equal(lead.step(theta, observed, 0.01), naive.step(theta, observed, 0.01))
+    assert lead.gate.tolist() == [0.0 if limit == "closed gate" else 1.0] * 3
 
 
 @pytest.mark.parametrize("delta", [0.0, 0.5, 1.2])
@@ -185,25 +194,6 @@ def test_hold_implausible_keeps_the_lag_when_noise_gives_no_lag():
     quiet_hold = _lag_trace(LeadParams(**base, hold_implausible=1.0), phase_noise=0.1)
     assert abs(np.median(quiet_zero) - np.median(quiet_hold)) < 0.01
     assert np.median(quiet_hold) == pytest.approx(0.2, abs=0.06)
-
-
-@settings(max_examples=20, deadline=None)
-@given(seed=st.integers(0, 10_000), n=st.integers(1, 6))
-def test_a_closed_synchrony_gate_is_exactly_the_naive_avatar(seed, n):
-    """sync_gate on with r_bar always above sync_low + sync_width (g = 0): the naive avatar,
-    whatever the tracking gain, lead and dither."""
-    rng = np.random.default_rng(seed)
-    gated = LeadSeekingController(LeadParams(gain=8.0, dither=0.3, lead0=1.0, sync_gate=1.0,
-                                             sync_low=-0.5, sync_width=0.1))
-    naive = NaiveController()
-    gated.reset(3)
-    naive.reset(3)
-    theta = rng.uniform(-np.pi, np.pi, (3, n + 1))
-    observed = np.r_[np.ones(n, bool), False]
-    for _ in range(50):
-        theta = wrap(theta + 0.01 * rng.uniform(2, 6, theta.shape))
-        np.testing.assert_array_equal(gated.step(theta, observed, 0.01), naive.step(theta, observed, 0.01))
-    assert gated.gate.tolist() == [0.0] * 3
 
 
 def test_an_open_synchrony_gate_is_the_ungated_law():
