@@ -160,7 +160,8 @@ class LeadSeekingController:
         self.snr = np.zeros(B)
         self.sync = np.full(B, np.nan)   # r_bar; NaN until the first observation
         self.gate = np.ones(B)
-        self._gated = p["sync_gate"] > 0
+        self._gated = p["sync_gate"] > 0  # per row
+        self._any_gated = bool(np.any(self._gated))  # then the module takes the gate as a fifth input
         self._prev: np.ndarray | None = None
         self.last_action = self.last_q = self.last_xi = None
         st = self._start_state
@@ -187,7 +188,7 @@ class LeadSeekingController:
         n_obs = obs.sum(axis=1)
         any_obs = n_obs > 0
         omega_hat = self._naive.step(theta, obs, dt)
-        if np.any(self._gated):
+        if self._any_gated:
             self._update_gate(others, obs, any_obs, dt)
         xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
         x = xi[:, 0].astype(float)
@@ -204,10 +205,10 @@ class LeadSeekingController:
             new = omega_hat + self.gate * p["gain"] * wrap(self.delta - x)
             self.last_xi = xi
         else:
-            cols = [x, xi[:, 1], omega_hat, self.delta] + ([self.gate] if np.any(self._gated) else [])
+            cols = [x, xi[:, 1], omega_hat, self.delta] + ([self.gate] if self._any_gated else [])
             feats = np.column_stack(cols).astype(np.float32)
             new = np.asarray(self.law(feats), float).reshape(-1)
-            if np.any(self._gated):
+            if self._any_gated:
                 # the module works in float32: add its correction to omega_hat, so that g = 0 (a
                 # zero correction) leaves the naive avatar's frequency exact, not rounded to float32
                 new = omega_hat + (new - feats[:, 2].astype(float))
