@@ -37,6 +37,16 @@ def load_config(path: str | Path, **overrides):
         raise ValueError(f"{p}: not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{p}: the config must be a mapping of TrainConfig fields")
+    if raw.get("algorithm") == "plan":
+        from chronos_py.policy.plan_trainer import PlanTrainConfig
+
+        for k in ("seed", "eval_seconds"):
+            if overrides.get(k) is not None:
+                raw[k] = overrides[k]
+        try:
+            return PlanTrainConfig.from_dict(raw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{p}: {exc}") from None
     if raw.get("algorithm") == "cem_lead":
         if overrides.get("episodes") is not None:
             overrides["generations"] = overrides.pop("episodes")
@@ -80,7 +90,11 @@ def main(argv: list[str] | None = None) -> int:
     from chronos_py.policy.lead_trainer import LeadTrainConfig
     from chronos_py.policy.trainer import train, write_curves
 
-    if isinstance(cfg, LeadTrainConfig):
+    from chronos_py.policy.plan_trainer import PlanTrainConfig
+
+    if isinstance(cfg, PlanTrainConfig):
+        _train_plan(cfg, out)
+    elif isinstance(cfg, LeadTrainConfig):
         _train_lead(cfg, out, progress=not args.no_progress)
     else:
         res = train(cfg, progress=not args.no_progress)
@@ -107,6 +121,31 @@ def main(argv: list[str] | None = None) -> int:
         update_metadata(out, evaluation=report["summary"])
         print(json.dumps(report["summary"], indent=2))
     return 0
+
+
+def _train_plan(cfg, out: Path) -> None:
+    """Pick the planner's setting on fresh training groups; writes the .pt (kind ``ca_plan_v1``),
+    the .json (the validation table in ``training_summary``) and the table as CSV."""
+    from chronos_py.core.avatars import OMEGA_BOUNDS
+    from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
+    from chronos_py.policy.kinds import KIND_PLAN
+    from chronos_py.policy.plan_trainer import train_plan
+    from chronos_py.studies.common import write_csv
+
+    res = train_plan(cfg, log=lambda m: print(m, file=sys.stderr))
+    params = res.params.to_dict()
+    summary = {"groups_per_size": cfg.groups, "episode_seconds": cfg.lead.episode_seconds,
+               "wall_seconds": round(res.wall_seconds, 2), "candidates": res.table}
+    meta = build_metadata(kind=KIND_PLAN, dt=cfg.lead.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
+                          training_config=cfg.to_dict(), seed=cfg.seed, name=out.stem,
+                          training_summary=summary, plan_params=params)
+    save_policy(lead_law_module(KIND_PLAN, params["gain"]), out, meta)
+    write_csv(out.with_suffix(".curves.csv"),
+              [{"candidate": json.dumps(t["candidate"]), **{k: v for k, v in t.items()
+                                                            if k not in ("candidate", "per_size")}}
+               for t in res.table])
+    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({len(res.table)} candidates)",
+          file=sys.stderr)
 
 
 def _train_lead(cfg, out: Path, progress: bool) -> None:

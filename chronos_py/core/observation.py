@@ -49,6 +49,11 @@ class EstimatedObservation:
         self.params = params
         self.omega_a = np.zeros(1)
 
+    def bind_coupling(self, K: np.ndarray) -> None:
+        """Forwarded to the wrapped controller if it takes the coupling matrix (core.planner)."""
+        if hasattr(self.inner, "bind_coupling"):
+            self.inner.bind_coupling(K)
+
     def reset(self, batch: int) -> None:
         self.inner.reset(batch)
         self.omega_a = self.inner.omega_a

@@ -64,6 +64,9 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
     mask_h[:n_h] = True
     if has_avatar:
         controller.reset(B)
+        bind = getattr(controller, "bind_coupling", None)
+        if bind is not None:  # a model-based avatar (core.planner) is told the graph and its gains
+            bind(K)
         if avatar_observes is None:
             # (n,) for shared gains, (B, n) for one gain matrix per group; an avatar coupled to
             # nobody (a pacemaker) observes every human.

@@ -18,7 +18,7 @@ import torch
 
 from chronos_py.core.avatars import ACTIONS
 
-from .kinds import INPUT_CONTRACTS, KIND_PAPER, LEAD_KINDS
+from .kinds import GATED_KINDS, INPUT_CONTRACTS, KIND_PAPER, KIND_PLAN, LAW_KINDS, LEAD_KINDS
 
 METADATA_VERSION = 1
 
@@ -70,17 +70,18 @@ class LeadLaw(torch.nn.Module):
 
 
 def lead_law_module(kind: str, gain: float) -> torch.nn.Module:
-    """The module of a lead kind (``ca_lead_v1`` or ``ca_lead_sync_v1``) with tracking ``gain`` (1/s)."""
-    if kind not in LEAD_KINDS:
-        raise ValueError(f"{kind!r} is not a lead kind ({', '.join(LEAD_KINDS)})")
-    return LeadLaw(gain, gated=kind != LEAD_KINDS[0])
+    """The module of a law kind (``ca_lead_v1``, ``ca_lead_sync_v1``, ``ca_plan_v1``) with tracking
+    ``gain`` (1/s)."""
+    if kind not in LAW_KINDS:
+        raise ValueError(f"{kind!r} is not a law kind ({', '.join(LAW_KINDS)})")
+    return LeadLaw(gain, gated=kind in GATED_KINDS)
 
 
 def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],
                    normalization: str, training_config: dict, seed: int, name: str,
                    input_contract: dict | None = None, evaluation: dict | None = None,
                    training_summary: dict | None = None, commit: str | None = None,
-                   lead_params: dict | None = None) -> dict:
+                   lead_params: dict | None = None, plan_params: dict | None = None) -> dict:
     contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
     contract.update(input_contract or {})
     if kind in LEAD_KINDS:
@@ -88,6 +89,10 @@ def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[flo
             raise ValueError(f"a {kind} policy needs lead_params")
         # a lead policy has no discrete actions; its lead_params take their place
         specific = {"lead_params": lead_params}
+    elif kind == KIND_PLAN:
+        if plan_params is None:
+            raise ValueError(f"a {kind} policy needs plan_params")
+        specific = {"plan_params": plan_params}
     else:
         specific = {"actions": [float(a) for a in ACTIONS]}
     return {

@@ -27,6 +27,14 @@ omega_a = omega_hat + gain * wrap(delta - arg q_a) with the same ``gain``. No ``
 0 in one whose observed humans' averaged order parameter is above ``sync_low + sync_width``);
 output (B, 1) = omega_a = omega_hat + g * gain * wrap(delta - arg q_a). ``lead_params.sync_gate``
 is 1 (and 0 for ``ca_lead_v1``); with g = 0 the avatar is exactly the naive avatar.
+
+``ca_plan_v1`` (model-predictive, issue 10; :mod:`chronos_py.core.planner`): the input and module
+of ``ca_lead_sync_v1`` - (B, 5) [arg q_a, 1 - |q_a|, omega_hat, delta, g] -> omega_a = omega_hat
++ g * gain * wrap(delta - arg q_a) - where delta is the lead a plan chose (0 while naive) and g is
+1 while a lead is chosen, 0 (the naive avatar) otherwise. The plans come from a delayed Kuramoto
+model of the group fitted online and simulated forward; the avatar needs the coupling matrix (the
+interaction graph and its own gains), which the simulator and the server give it. Parameters in
+the metadata field ``plan_params`` (:class:`chronos_py.core.planner.PlanParams`). No ``actions``.
 """
 
 from __future__ import annotations
@@ -42,10 +50,15 @@ KIND_PAPER = "ca_dqn_v1"
 KIND_HISTORY = "ca_dqn_hist_v1"
 KIND_LEAD = "ca_lead_v1"
 KIND_LEAD_SYNC = "ca_lead_sync_v1"
-KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC)
+KIND_PLAN = "ca_plan_v1"
+KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN)
 #: the kinds whose module is a tracking law driven by chronos_py.core.lead (metadata lead_params)
 LEAD_KINDS: tuple[str, ...] = (KIND_LEAD, KIND_LEAD_SYNC)
 DQN_KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
+#: the kinds whose module is the tracking law omega_hat + (g *) gain * wrap(delta - arg q_a)
+LAW_KINDS: tuple[str, ...] = LEAD_KINDS + (KIND_PLAN,)
+#: the law kinds whose module takes the gate g as a fifth input
+GATED_KINDS: tuple[str, ...] = (KIND_LEAD_SYNC, KIND_PLAN)
 
 INPUT_CONTRACTS: dict[str, str] = {
     KIND_PAPER: "float32 (B, 3) = [arg q_a (rad), 1 - |q_a|, omega_a (rad/s)], raw; "
@@ -58,6 +71,9 @@ INPUT_CONTRACTS: dict[str, str] = {
     KIND_LEAD_SYNC: "float32 (B, 5) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad), "
                     "g (synchrony gate, 0..1)]; output (B, 1) omega_a = omega_hat + g * gain * "
                     "wrap(delta - arg q_a) (rad/s); lead and gate from lead_params",
+    KIND_PLAN: "float32 (B, 5) = [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s), delta (rad), "
+               "g (1 while a planned lead is chosen, else 0)]; output (B, 1) omega_a = omega_hat + "
+               "g * gain * wrap(delta - arg q_a) (rad/s); plans from an online model (plan_params)",
 }
 
 
@@ -65,7 +81,7 @@ def output_dim(kind: str) -> int:
     """Number of outputs per state of a policy of ``kind``: 11 Q-values, or 1 frequency."""
     if kind in DQN_KINDS:
         return 11
-    if kind in LEAD_KINDS:
+    if kind in LAW_KINDS:
         return 1
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
@@ -78,7 +94,7 @@ def input_dim(kind: str, contract: dict | None = None) -> int:
         return 3 * int((contract or {}).get("history_length", 0))
     if kind == KIND_LEAD:
         return 4
-    if kind == KIND_LEAD_SYNC:
+    if kind in GATED_KINDS:
         return 5
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
@@ -149,10 +165,17 @@ class HistoryCAController:
 
 def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
                     bounds: tuple[float, float], contract: dict | None = None,
-                    initial_omega: float = 0.0, lead_params: dict | None = None):
+                    initial_omega: float = 0.0, lead_params: dict | None = None,
+                    plan_params: dict | None = None):
     """The avatar controller for a policy of ``kind`` (core controller protocol).
 
     ``q_function`` is the module as a numpy callable (B, input_dim) -> (B, output_dim)."""
+    if kind == KIND_PLAN:
+        from chronos_py.core.planner import PlanningController, PlanParams
+
+        return PlanningController(PlanParams.from_dict(plan_params or {}), bounds=bounds,
+                                  initial_omega=initial_omega,
+                                  law=lambda x: np.asarray(q_function(x), float)[:, 0])
     if kind in LEAD_KINDS:
         from chronos_py.core.lead import LeadParams, LeadSeekingController
 

@@ -23,14 +23,16 @@ from chronos_py.core.avatars import ACTIONS
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
-from .kinds import DQN_KINDS, KIND_LEAD_SYNC, KINDS, LEAD_KINDS, input_dim, make_controller, output_dim
+from .kinds import (DQN_KINDS, GATED_KINDS, KIND_LEAD_SYNC, KIND_PLAN, KINDS, LAW_KINDS, LEAD_KINDS,
+                    input_dim, make_controller, output_dim)
 
 REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bounds",
                                     "coupling_normalization", "training_config", "seed",
                                     "git_commit")
 # per kind, on top of REQUIRED_FIELDS
 KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hist_v1": ("actions",),
-                                           **{k: ("lead_params",) for k in LEAD_KINDS}}
+                                           **{k: ("lead_params",) for k in LEAD_KINDS},
+                                           KIND_PLAN: ("plan_params",)}
 
 
 class PolicyError(ValueError):
@@ -65,6 +67,13 @@ def validate_metadata(meta: object, where: Path) -> dict:
         if gated != (kind == KIND_LEAD_SYNC):
             _fail(where, f"lead_params.sync_gate = {params.sync_gate} does not fit kind {kind!r} "
                          f"(1 for {KIND_LEAD_SYNC}, 0 otherwise)")
+    if kind == KIND_PLAN:
+        from chronos_py.core.planner import PlanParams
+
+        try:
+            PlanParams.from_dict(meta["plan_params"])
+        except (TypeError, ValueError, AttributeError) as exc:
+            _fail(where, f"plan_params invalid: {exc}")
     contract = meta["input_contract"]
     if not isinstance(contract, dict):
         _fail(where, "input_contract must be an object")
@@ -155,7 +164,8 @@ class Policy:
         """A fresh avatar controller (reset(batch), step(theta, observed, dt) -> omega_a (B,))."""
         return make_controller(self.kind, self.q_values, self.actions, self.omega_bounds,
                                self.metadata["input_contract"], initial_omega,
-                               lead_params=self.metadata.get("lead_params"))
+                               lead_params=self.metadata.get("lead_params"),
+                               plan_params=self.metadata.get("plan_params"))
 
 
 def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
@@ -196,7 +206,7 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
     if out.shape != (2, pol.output_dim):
         _fail(p, f"module returns shape {out.shape[1:]} per state, a {pol.kind} policy must give "
                  f"{pol.output_dim}")
-    if pol.kind in LEAD_KINDS:
+    if pol.kind in LAW_KINDS:
         _check_lead_module(pol)
     return pol
 
@@ -206,11 +216,16 @@ def _check_lead_module(pol: Policy) -> None:
     from chronos_py.core.angles import wrap
     from chronos_py.core.lead import LeadParams
 
-    gain = float(np.mean(LeadParams.from_dict(pol.metadata["lead_params"]).gain))
+    if pol.kind == KIND_PLAN:
+        from chronos_py.core.planner import PlanParams
+
+        gain = float(PlanParams.from_dict(pol.metadata["plan_params"]).gain)
+    else:
+        gain = float(np.mean(LeadParams.from_dict(pol.metadata["lead_params"]).gain))
     rng = np.random.default_rng(0)
     cols = [rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 1, 16), rng.uniform(0, 10, 16),
             rng.uniform(-0.5, 2.0, 16)]
-    gated = pol.kind == KIND_LEAD_SYNC
+    gated = pol.kind in GATED_KINDS
     if gated:
         cols.append(np.r_[0.0, 1.0, rng.uniform(0, 1, 14)])
     x = np.column_stack(cols).astype(np.float32)
@@ -220,4 +235,4 @@ def _check_lead_module(pol: Policy) -> None:
     if not np.allclose(got, want, atol=1e-3):
         law = "omega_hat + g * gain * wrap(delta - arg q_a)" if gated else "omega_hat + gain * wrap(delta - arg q_a)"
         _fail(pol.path, f"module disagrees with {law} for "
-                        f"lead_params.gain = {gain:.4g} (max error {np.max(np.abs(got - want)):.3g} rad/s)")
+                        f"the metadata's gain = {gain:.4g} (max error {np.max(np.abs(got - want)):.3g} rad/s)")

@@ -104,6 +104,19 @@ class AvatarHost:
             return c / self.n_humans
         return c
 
+    def coupling_matrix(self, A: np.ndarray, observes) -> np.ndarray:
+        """(n + 1, n + 1) coupling matrix for a model-based controller (core.planner): ``A`` (n, n)
+        the trial's graph (row i = whom participant i sees), and as last row the avatar's own gain
+        to each participant it observes (``observes`` (n,) bool); the avatar's column marks them."""
+        A = np.asarray(A, float)
+        n = A.shape[0]
+        obs = np.asarray(observes, bool)
+        K = np.zeros((n + 1, n + 1))
+        K[:n, :n] = A != 0
+        K[n, :n] = self._gain(int(obs.sum())) * obs
+        K[:n, n] = obs
+        return K
+
     def shown(self, amp_pos: np.ndarray, amp_neg: np.ndarray, amp_mask: np.ndarray) -> AvatarStep:
         """The avatar's current state and position (no step): ``substeps`` = 0. Amplitudes (n,),
         ``amp_mask`` (n,) bool as in :meth:`step`."""

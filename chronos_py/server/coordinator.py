@@ -441,6 +441,7 @@ class Coordinator:
         """
         spec = from_setup(setup)
         routing = build_routing(spec)
+        A = spec.matrix()
         host = None
         policy_dt = None
         policy_name = None
@@ -462,9 +463,12 @@ class Coordinator:
                 policy_name = str(getattr(pol, "path", av.policy))
             host = AvatarHost(av, self.dt, len(spec.participants), controller=ctrl,
                               policy_dt=policy_dt, integration=self.avatar_integration)
+            if ctrl is not None and hasattr(ctrl, "bind_coupling"):
+                # a model-based avatar is told the graph and its own gains (it fits the rest)
+                observes = set(routing.avatar_observes)
+                ctrl.bind_coupling(host.coupling_matrix(A, [p in observes for p in spec.participants]))
             substeps = max(1, round(self.dt / host.step_dt))
         now = self.now_ns()
-        A = spec.matrix()
         cfg = TrialConfig(trial_index=spec.trial_index, server_time_ns=now, condition=spec.condition,
                           graph=spec.graph, directed=spec.directed, participants=list(spec.participants),
                           adjacency=[[int(v) for v in row] for row in A],

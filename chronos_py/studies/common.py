@@ -79,6 +79,13 @@ class MultiController:
             c.reset(n)
             self.omega_a[sl] = c.omega_a
 
+    def bind_coupling(self, K: np.ndarray) -> None:
+        """Pass the coupling matrix ((n, n), or (B, n, n) sliced by rows) to parts that take it."""
+        K = np.asarray(K)
+        for (c, _), sl in zip(self.parts, self.slices):
+            if hasattr(c, "bind_coupling"):
+                c.bind_coupling(K[sl] if K.ndim == 3 else K)
+
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
         obs = np.asarray(observed, dtype=bool)
         out = np.empty(self.total)

@@ -36,6 +36,8 @@ from chronos_py.core.avatars import CAController, NaiveController, mlp_q_functio
 from chronos_py.core.kuramoto import coupling_matrix
 from chronos_py.core.simulation import simulate_group
 
+from .common import MultiController
+
 DT = 0.01
 REFERENCE_ENV = "CHRONOS_REFERENCE_JSON"
 
@@ -77,28 +79,6 @@ class _RowsFixed:
         self.omega_a = self.omegas.copy()
 
     def step(self, theta, observed, dt):
-        return self.omega_a
-
-
-class _Split:
-    """Controllers on consecutive slices of one batch: [(controller, rows), ...]."""
-
-    def __init__(self, parts):
-        self.parts = parts
-        edges = np.cumsum([0] + [n for _, n in parts])
-        self.slices = [slice(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
-        self.omega_a = np.zeros(int(edges[-1]))
-
-    def reset(self, batch: int) -> None:
-        if batch != len(self.omega_a):
-            raise ValueError(f"batch {batch} != {len(self.omega_a)} rows")
-        for (c, n), sl in zip(self.parts, self.slices):
-            c.reset(n)
-            self.omega_a[sl] = c.omega_a
-
-    def step(self, theta, observed, dt):
-        for (c, _), sl in zip(self.parts, self.slices):
-            self.omega_a[sl] = c.step(theta[sl], observed, dt)
         return self.omega_a
 
 
@@ -151,7 +131,7 @@ def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float 
         parts = [(avatars[k](), reps) for k in avatars] + [(NaiveController(), reps)]
         parts.append((_RowsFixed(np.repeat(sw, reps)), reps * len(sw)))
         rows = reps * (len(labels) + len(sw))
-        ctrl = _Split(parts)
+        ctrl = MultiController(parts)
         res = simulate_group(K, np.full((rows, n + 1), np.pi / 2),
                              _SharedNoise(g.omega, jitter_std, reps, len(labels) + len(sw),
                                           np.random.default_rng(ss)),

@@ -66,9 +66,9 @@ class SessionFailed(RuntimeError):
 # ---- inputs ----------------------------------------------------------------------------------
 def pick_policy(choice: str = "auto") -> tuple[Path, str]:
     """The policy file to test and why. ``auto``: :data:`AUTO_PREFERRED` if bundled, else the
-    first bundled policy (by name) of a delay-robust kind, ``ca_lead_v1`` before ``ca_lead_sync_v1``
-    before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
-    from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC
+    first bundled policy (by name) of a delay-robust kind, ``ca_plan_v1`` before ``ca_lead_v1`` before
+    ``ca_lead_sync_v1`` before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
+    from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN
     from chronos_py.policy.runtime import load_policy
 
     if choice != "auto":
@@ -84,14 +84,14 @@ def pick_policy(choice: str = "auto") -> tuple[Path, str]:
             kinds.setdefault(json.loads(pt.with_suffix(".json").read_text()).get("kind"), pt)
         except (OSError, ValueError):
             continue
-    for kind in (KIND_LEAD, KIND_LEAD_SYNC, KIND_HISTORY):
+    for kind in (KIND_PLAN, KIND_LEAD, KIND_LEAD_SYNC, KIND_HISTORY):
         if kind in kinds:
             load_policy(kinds[kind])  # must load (metadata checked against the module)
             return kinds[kind], f"auto: bundled policy of the delay-robust kind {kind}"
     for name in AUTO_FALLBACK:
         if (folder / name).exists():
             return folder / name, f"auto: no bundled delay-robust policy, fell back to {name}"
-    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kinds {KIND_LEAD}, {KIND_LEAD_SYNC}, "
+    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kinds {KIND_PLAN}, {KIND_LEAD}, {KIND_LEAD_SYNC}, "
                             f"{KIND_HISTORY}, {', '.join(AUTO_FALLBACK)})")
 
 

@@ -56,7 +56,8 @@ class AvatarState(RecordModel):
     q_values: list[float] | None = Field(default=None, description="Q-values of the last substep (CA)")
     xi: list[float] | None = Field(default=None, description="CA input of the last substep (a ca_lead_v1 "
                                    "policy: [arg q_a, 1 - |q_a|, omega_hat, delta]; ca_lead_sync_v1: "
-                                   "the same and the synchrony gate g)")
+                                   "the same and the synchrony gate g; ca_plan_v1: the same with g = 1 "
+                                   "while a planned lead is chosen, 0 while naive)")
 
 
 class SlotAssignment(RecordModel):

@@ -58,3 +58,27 @@ def test_network_variant_of_the_lead_policy_differs_only_by_its_safeguards():
     assert net.metadata["training_config"] == base.metadata["training_config"]
     x = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
     np.testing.assert_array_equal(net.q_values(x), base.q_values(x))  # the same scripted law
+
+
+@pytest.mark.parametrize("name", ["ca_plan", "ca_plan_obs"])
+def test_shipped_plan_policy_matches_its_config_and_runs(name):
+    from chronos_py.core.planner import PlanningController, PlanParams
+    from chronos_py.policy.plan_trainer import PlanTrainConfig
+
+    pol = load_policy(f"{name}.pt")
+    assert pol.kind == "ca_plan_v1" and pol.dt == 0.01 and pol.input_dim == 5 and pol.output_dim == 1
+    raw = yaml.safe_load(resources.find("policies", f"{name}.yaml").read_text())
+    cfg = PlanTrainConfig.from_dict(raw)
+    assert PlanTrainConfig.from_dict(pol.metadata["training_config"]) == cfg
+    assert pol.metadata["seed"] == cfg.seed
+    assert set(pol.metadata["evaluation"]["groups"]) == {"alderisio_g1", "alderisio_g2", "calabrese"}
+    # the shipped setting is the validation's best candidate, on the YAML's shared parameters
+    table = pol.metadata["training_summary"]["candidates"]
+    best = max(table, key=lambda t: t["fitness"])
+    assert PlanParams.from_dict(pol.metadata["plan_params"]) == PlanParams.from_dict({**raw["params"], **best["candidate"]})
+    assert all(t["groups"] == cfg.groups * len(cfg.lead.n_humans) for t in table)
+    ctrl = pol.make_controller()
+    assert isinstance(ctrl, PlanningController)
+    ctrl.reset(2)
+    omega = ctrl.step(np.tile(np.linspace(0, 1, 6), (2, 1)), np.array([True] * 5 + [False]), 0.01)
+    assert omega.shape == (2,) and np.all(np.isfinite(omega))

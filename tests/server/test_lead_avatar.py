@@ -65,3 +65,37 @@ def test_lead_carries_over_between_trials(port, tmp_path):
         finally:
             for c in clients:
                 c.close()
+
+
+@pytest.mark.integration
+def test_a_plan_policy_is_told_the_trial_graph_and_plans_on_the_server(port, tmp_path):
+    from chronos_py.core.planner import PlanParams
+    from chronos_py.policy.export import lead_law_module
+    from chronos_py.policy.kinds import KIND_PLAN
+
+    params = PlanParams(warmup_s=0.4, plan_every_s=0.4, window_s=1.0, horizon_s=0.5, max_lag_s=0.2)
+    meta = build_metadata(kind=KIND_PLAN, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={"algorithm": "plan"}, seed=0, name="plan",
+                          plan_params=params.to_dict())
+    path, _ = save_policy(lead_law_module(KIND_PLAN, params.gain), tmp_path / "plan.pt", meta)
+    path = str(path)
+    with Coordinator(session="t", zenoh_config=router_config(port)) as coord:
+        coord.preload_policy(path)
+        clients = [ScriptedClient(port, p) for p in (1, 2, 3, 4)]
+        try:
+            for c in clients:
+                c.join()
+            assert wait_for(lambda: coord.present() == {1, 2, 3, 4})
+            spec = AvatarSpec(kind="ca", policy=path, coupling=0.3)
+            coord.apply_trial(TrialSpec(participants=(1, 2, 3, 4), graph="path", trial_index=0, avatar=spec))
+            coord.set_state("trial", 0)
+            run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
+            ctrl = coord._lead_memory[path]
+            K = ctrl._K
+            # the path 1-2-3-4 among the humans, then the avatar's own gain to each of them
+            np.testing.assert_array_equal(K[:4, :4], [[0, 1, 0, 0], [1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0]])
+            np.testing.assert_allclose(K[4, :4], 0.3 / 4)  # the default normalization: by degree
+            assert ctrl.plans >= 1 and ctrl.model is not None
+        finally:
+            for c in clients:
+                c.close()

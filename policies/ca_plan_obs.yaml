@@ -1,0 +1,45 @@
+# Model-predictive avatar (issue 10) for the server, kind ca_plan_v1 (chronos_py.core.planner):
+# it fits a delayed Kuramoto model of the humans it watches (each one's frequency, the coupling
+# and the loop lag L, over the last 120 s), simulates that model 60 s ahead under the naive avatar
+# and under each candidate lead, and leads by the one predicted best (or stays naive). It is not
+# told the humans' delay; it is told the graph and its own coupling.
+# This is ca_plan.yaml for what the server shows the avatar: Algorithm 1's 40 Hz estimates (phase
+# error ~0.3 rad std, much of it a function of the phase itself). So: samples every 0.05 s (two
+# ticks), instrumental variables 0.1 s back (the estimate's error is in both the velocity and the
+# regressors at the same time), one gain for every ball a human sees, the avatar's included (the
+# balls are anonymous), and the model's own noise capped at the phase diffusion of a human
+# jittering 0.4 rad/s per 0.01 s step (the top of the training range), because the residual
+# is mostly estimation error there, not the humans' jitter.
+# Reproduce: chronos-train --config policies/ca_plan_obs.yaml --out policies/ca_plan_obs.pt
+# Nothing is trained by gradient or search: the model is fitted online. Offline, one of the
+# candidate settings below is picked by the lead trainer's fitness (mean gain in <r_net> over the
+# naive avatar, losses counted 4x) on fresh random groups drawn like ca_lead.yaml's (5 or 7
+# humans, ring or complete, per-edge gain 0.1-2 rad/s, the group's delay U[0, 0.3] s plus
+# U[-0.05, 0.05] s per human), never on the literature groups.
+algorithm: plan
+name: ca_plan_obs
+seed: 102
+groups: 48
+params: {gain: 5.3, sample_s: 0.05, window_s: 120.0, warmup_s: 30.0, plan_every_s: 15.0,
+         horizon_s: 60.0, max_lag_s: 0.4, n_samples: 4, ridge: 0.001, chunk_steps: 25,
+         naive_pole_rate: 30.0, max_diffusion: 0.0016, instrument_lag_s: 0.1, shared_gain: true,
+         seed: 0}
+candidates:
+  - {margin: 0.01}
+  - {margin: 0.02}
+episode_seconds: 300.0
+dt: 0.01
+n_humans: [5, 7]
+graphs: [ring, complete]
+coupling: [0.1, 2.0]
+omega_center: [2.5, 6.0]
+omega_spread: [0.2, 3.5]
+jitter_std: [0.1, 0.4]
+delay_seconds: [0.0, 0.3]
+delay_spread_s: 0.05
+loss_weight: 3.0
+observation: estimated
+amplitude: [2.5, 3.5]
+motor_noise_std: [0.0, 0.1]
+eval_seconds: 300.0
+eval_jitter_std: 0.3
