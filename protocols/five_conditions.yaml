@@ -26,7 +26,7 @@ graphs:
   none: {kind: solo}
 
 policies:
-  ca: {file: ca_dqn.pt}       # bundled policies/ca_dqn.pt (or a path relative to this file)
+  ca: {file: ca_plan_obs.pt}  # bundled policies/ca_plan_obs.pt (or a path relative to this file); docs/policies.md
 
 avatars:
   ca:

@@ -50,7 +50,8 @@ def build_parser() -> argparse.ArgumentParser:
                                                  "(i-j: i sees j, and j sees i unless --directed)")
     f.add_argument("--directed", action="store_true", help="directed graph")
     f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"))
-    f.add_argument("--policy", default="ca_dqn.pt", help="CA policy (bundled name or path)")
+    f.add_argument("--policy", default="ca_plan_obs.pt",
+                   help="CA policy (bundled name or path; default %(default)s, the delay-robust one, docs/policies.md)")
     f.add_argument("--fixed-omega", type=float, default=4.0, help="fixed avatar frequency, rad/s")
     f.add_argument("--avatar-coupling", type=float, default=1.25, help="avatar coupling c (c / neighbours)")
     f.add_argument("--duration", type=float, default=None, help="trial length, s (default: until Ctrl-C)")

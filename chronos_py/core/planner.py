@@ -30,6 +30,8 @@ naive avatar whenever the current lead is no longer predicted to beat it. The pl
 spread over the following control steps (``chunk_steps`` model steps or one lag per step), so a
 40 Hz host never stalls; the choice is adopted when the plan is complete.
 
+Groups of more than ``max_humans`` humans are not modelled: the avatar stays naive there.
+
 Output of each step: ``omega_a = omega_hat + g * gain * wrap(delta - x)`` with g = 1 while a lead
 is chosen and g = 0 (exactly the naive avatar) otherwise. Pure numpy, seeded; units rad, s, rad/s.
 """
@@ -69,6 +71,10 @@ class PlanParams:
     max_diffusion: float | None = None
     instrument_lag_s: float = 0.0  # s: > 0 fits by instrumental variables this far back (estimated phases)
     shared_gain: bool = False      # the humans pull towards the avatar as towards any ball (a = c)
+    # larger groups are not modelled (the avatar stays naive): the fit's cost grows as n^2 per
+    # sample (a chunk of a 7-person plan already takes ~5 ms of a 25 ms tick), and the planner was
+    # validated on groups of 5 and 7
+    max_humans: int = 8
     seed: int = 0
 
     def to_dict(self) -> dict:
@@ -98,7 +104,7 @@ class PlanParams:
         if self.max_diffusion is not None and not (isinstance(self.max_diffusion, (int, float))
                                                    and np.isfinite(self.max_diffusion) and self.max_diffusion > 0):
             raise ValueError(f"plan_params.max_diffusion must be a positive number or null, got {self.max_diffusion!r}")
-        for name in ("n_samples", "chunk_steps"):
+        for name in ("n_samples", "chunk_steps", "max_humans"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"plan_params.{name} must be >= 1, got {getattr(self, name)!r}")
         if len(self.leads) == 0 or not np.all(np.isfinite(np.asarray(self.leads, float))):
@@ -385,7 +391,7 @@ class PlanningController:
                 del self._hist[0]
         t = self._k * dt
         self._k += 1
-        if (self._job is None and t >= self._next_plan_s
+        if (self._job is None and t >= self._next_plan_s and others.shape[1] <= p.max_humans
                 and len(self._hist) > int(round((p.max_lag_s + p.instrument_lag_s) / self._h)) + 10):
             self._next_plan_s = t + p.plan_every_s
             # only groups whose every human the avatar observes are modelled; the others stay naive

@@ -158,19 +158,24 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
 
 def _figure(out, results, labels) -> None:
     plt = common.figure()
-    fig, axes = plt.subplots(1, len(results), figsize=(4.0 * len(results), 3.3), squeeze=False)
+    fig, axes = plt.subplots(1, len(results), figsize=(4.0 * len(results) + 2.0, 3.3), squeeze=False)
     for ax, (g, r) in zip(axes[0], results.items()):
         taus = list(r)
-        ca_colors = dict(zip(labels[:-1], ["C3", "C1", "C4", "C5", "C6", "C7"]))
+        # one colour per CA (tab20 without its greys, which mark "none"), solid and dash-dot alternating
+        cmap = plt.get_cmap("tab20")
+        palette = [cmap(i) for i in (0, 2, 4, 6, 8, 10, 12, 16, 18, 1, 3, 5, 7, 9, 11, 13, 17, 19)]
+        ca_style = {lab: dict(color=palette[i % len(palette)], ls="-" if i % 2 == 0 else "-.")
+                    for i, lab in enumerate(labels[:-1])}
         for lab in ["none"] + labels + ["best fixed"]:
             m = np.array([r[t][lab]["mean"] for t in taus])
             s = np.array([r[t][lab]["std"] for t in taus])
-            style = {"none": dict(color="gray"), "naive": dict(color="C0", ls=":"),
-                     "best fixed": dict(color="k", ls="--")}.get(lab, dict(color=ca_colors.get(lab)))
+            style = {"none": dict(color="gray"), "naive": dict(color="k", ls=":"),
+                     "best fixed": dict(color="k", ls="--")}.get(lab, ca_style.get(lab))
             ax.errorbar(taus, m, yerr=s, marker="o", ms=3, capsize=2, label=lab, **style)
         ax.set_title(g, fontsize=9)
         ax.set_xlabel("τ (s)")
         ax.set_ylabel("⟨r_net⟩")
-    axes[0][0].legend(fontsize=7)
-    fig.tight_layout()
+    handles, names = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, names, fontsize=7, loc="center left", bbox_to_anchor=(0.85, 0.5))
+    fig.tight_layout(rect=(0, 0, 0.85, 1))
     common.save_figure(fig, out / "delay.png")

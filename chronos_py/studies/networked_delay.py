@@ -53,8 +53,8 @@ CONDITIONS: tuple[str, ...] = ("P", "CA", "NA")
 COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "CA"), ("NA", "P"))
 SOURCES: tuple[str, ...] = ("recorded", "hilbert")
 #: ``--policy auto`` tries these bundled policies first: the delay-robust avatar trained on the
-#: server's phase estimates (docs/policies.md)
-AUTO_PREFERRED: tuple[str, ...] = ("ca_lead_obs.pt",)
+#: server's phase estimates (docs/policies.md): the model-predictive one, then the lead law
+AUTO_PREFERRED: tuple[str, ...] = ("ca_plan_obs.pt", "ca_lead_obs.pt")
 #: bundled policies tried by ``--policy auto`` after any policy of the delay-robust kind
 AUTO_FALLBACK: tuple[str, ...] = ("ca_dqn.pt", "ca_dqn_paper.pt")
 

@@ -212,3 +212,15 @@ def test_the_model_noise_is_capped_by_max_diffusion():
                                                               horizon_s=10.0, max_diffusion=cap))
     assert ctrl.plans >= 1
     np.testing.assert_allclose(ctrl.model.noise_std, np.sqrt(cap / 0.02))  # the residual is larger
+
+
+def test_a_group_larger_than_max_humans_is_not_modelled_and_gets_the_naive_avatar():
+    n = 6
+    K, _ = _group(n, 0.3, 0.3, 0.0)
+    p = PlanParams(max_humans=5, warmup_s=1.0, plan_every_s=1.0, window_s=3.0, horizon_s=1.0)
+    means = np.random.default_rng(1).uniform(3.5, 4.5, (1, n))
+    a = PlanningController(p)
+    ra = simulate_group(K, np.zeros((1, n + 1)), _Freq(means, 0.3, 2), 500, DT, a, store=True)
+    rb = simulate_group(K, np.zeros((1, n + 1)), _Freq(means, 0.3, 2), 500, DT, NaiveController(), store=True)
+    assert a.plans == 0 and a._job is None
+    np.testing.assert_array_equal(ra.omega_a, rb.omega_a)

@@ -92,5 +92,5 @@ def test_netdelay_quick_end_to_end(tmp_path):
 
 def test_auto_picks_the_server_trained_delay_policy():
     path, why = nd.pick_policy("auto")
-    assert path.name == "ca_lead_obs.pt" and why.startswith("auto")
+    assert path.name == "ca_plan_obs.pt" and why.startswith("auto")
     assert nd.pick_policy("ca_dqn.pt")[0].name == "ca_dqn.pt"
