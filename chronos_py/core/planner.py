@@ -405,13 +405,13 @@ class PlanningController:
         x = xi[:, 0].astype(float)
         delta = np.nan_to_num(self.lead)
         g = self.gate
+        self.last_xi = np.stack([x, xi[:, 1].astype(float), omega_hat, delta, g], axis=1)  # (B, 5)
         if self.law is None:
             out = omega_hat + g * p.gain * wrap(delta - x)
         else:
-            inp = np.stack([x, xi[:, 1].astype(float), omega_hat, delta, g], axis=1).astype(np.float32)
+            inp = self.last_xi.astype(np.float32)
             # the float32 module gives the correction; added to the float64 omega_hat so that
             # g = 0 is the naive avatar to the last bit
             out = omega_hat + g * (np.asarray(self.law(inp), float).reshape(-1) - inp[:, 2].astype(float))
-        self.last_xi = np.stack([x, xi[:, 1].astype(float), omega_hat, delta, g], axis=1)
         self.omega_a = np.clip(out, *self.bounds)
         return self.omega_a

@@ -222,6 +222,25 @@ class _Frequencies:
         return (self.means + self.jitter[:, None] * z)[self.rows]
 
 
+def simulate_on_groups(cfg: LeadTrainConfig, groups: TrainingGroups, controller, copies: int,
+                       noise_seed: int) -> np.ndarray:
+    """<r_net> (copies, G): ``controller`` drives ``copies`` consecutive copies of the G groups
+    (row c * G + g is group g), every copy on the same groups and the same noise; with the
+    observation "estimated" the controller sees Algorithm 1's estimates, as on the server."""
+    G = groups.K.shape[0]
+    group_of_row = np.tile(np.arange(G), copies)
+    if groups.amp_pos is not None:
+        controller = EstimatedObservation(controller, groups.amp_pos, groups.amp_neg, groups.motor_noise,
+                                          np.random.default_rng([noise_seed, 1]), group_of_row=group_of_row)
+    K = groups.K[group_of_row]
+    freq = _Frequencies(groups.means, groups.jitter, group_of_row, np.random.default_rng(noise_seed))
+    n_steps = int(round(cfg.episode_seconds / cfg.dt))
+    delay = groups.delay_steps[group_of_row]
+    res = simulate_group(K, groups.theta0[group_of_row], freq, n_steps, cfg.dt, controller,
+                         delay_steps=delay if delay.any() else None)
+    return res.mean_r_net.reshape(copies, G)
+
+
 def evaluate_candidates(cfg: LeadTrainConfig, candidates: list[dict], groups: TrainingGroups,
                         noise_seed: int) -> np.ndarray:
     """<r_net> (P + 1, G): row 0 the naive avatar, then each candidate, on the same groups/noise."""
@@ -233,18 +252,7 @@ def evaluate_candidates(cfg: LeadTrainConfig, candidates: list[dict], groups: Tr
     for f in fields(LeadParams):
         vals = [r.get(f.name, cfg.fixed.get(f.name, getattr(LeadParams(), f.name))) for r in rows]
         arrays[f.name] = np.repeat(np.asarray(vals, float), G)
-    ctrl = LeadSeekingController(LeadParams(**arrays))
-    group_of_row = np.tile(np.arange(G), P)
-    if groups.amp_pos is not None:  # the avatar sees Algorithm 1's estimates, as on the server
-        ctrl = EstimatedObservation(ctrl, groups.amp_pos, groups.amp_neg, groups.motor_noise,
-                                    np.random.default_rng([noise_seed, 1]), group_of_row=group_of_row)
-    K = groups.K[group_of_row]
-    freq = _Frequencies(groups.means, groups.jitter, group_of_row, np.random.default_rng(noise_seed))
-    n_steps = int(round(cfg.episode_seconds / cfg.dt))
-    delay = groups.delay_steps[group_of_row]
-    res = simulate_group(K, groups.theta0[group_of_row], freq, n_steps, cfg.dt, ctrl,
-                         delay_steps=delay if delay.any() else None)
-    return res.mean_r_net.reshape(P, G)
+    return simulate_on_groups(cfg, groups, LeadSeekingController(LeadParams(**arrays)), P, noise_seed)
 
 
 @dataclass

@@ -18,12 +18,10 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from chronos_py.core.avatars import NaiveController
-from chronos_py.core.observation import EstimatedObservation
 from chronos_py.core.planner import PlanningController, PlanParams
-from chronos_py.core.simulation import simulate_group
 from chronos_py.studies.common import MultiController
 
-from .lead_trainer import LeadTrainConfig, _Frequencies, draw_groups
+from .lead_trainer import LeadTrainConfig, draw_groups, simulate_on_groups
 
 
 #: LeadTrainConfig fields the planner's validation does not use (the CEM's, and the ones it owns)
@@ -78,24 +76,12 @@ class PlanTrainResult:
 
 def evaluate_plan(cfg: PlanTrainConfig, params: list[PlanParams], n: int, rng: np.random.Generator,
                   noise_seed: int) -> np.ndarray:
-    """<r_net> (P + 1, G): row 0 the naive avatar, then each parameter set, on the same groups/noise."""
-    lc = cfg.lead
-    groups = draw_groups(lc, n, cfg.groups, rng)
+    """<r_net> (P + 1, G): row 0 the naive avatar, then each parameter set, on the same groups/noise
+    (the simulator tells each planner its groups' coupling matrices)."""
+    groups = draw_groups(cfg.lead, n, cfg.groups, rng)
     G = groups.K.shape[0]
-    P = len(params) + 1
-    group_of_row = np.tile(np.arange(G), P)
-    K = groups.K[group_of_row]
-    parts = [(NaiveController(), G)] + [(PlanningController(p, coupling=groups.K), G) for p in params]
-    ctrl = MultiController(parts)
-    if groups.amp_pos is not None:
-        ctrl = EstimatedObservation(ctrl, groups.amp_pos, groups.amp_neg, groups.motor_noise,
-                                    np.random.default_rng([noise_seed, 1]), group_of_row=group_of_row)
-    freq = _Frequencies(groups.means, groups.jitter, group_of_row, np.random.default_rng(noise_seed))
-    n_steps = int(round(lc.episode_seconds / lc.dt))
-    delay = groups.delay_steps[group_of_row]
-    res = simulate_group(K, groups.theta0[group_of_row], freq, n_steps, lc.dt, ctrl,
-                         delay_steps=delay if delay.any() else None)
-    return res.mean_r_net.reshape(P, G)
+    parts = [(NaiveController(), G)] + [(PlanningController(p), G) for p in params]
+    return simulate_on_groups(cfg.lead, groups, MultiController(parts), len(parts), noise_seed)
 
 
 def train_plan(cfg: PlanTrainConfig, log=print) -> PlanTrainResult:
