@@ -2,8 +2,6 @@
 the CEM trainer on a tiny budget; chronos-train on a cem_lead YAML."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import torch
@@ -121,14 +119,8 @@ def test_estimated_observation_training_searches_the_safeguards_and_repeats():
 
 
 @pytest.mark.slow
-def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path):
-    import yaml
-
-    cfg = tmp_path / "lead.yaml"
-    cfg.write_text(yaml.safe_dump({"algorithm": "cem_lead", **TINY}))
-    out = tmp_path / "trained.pt"
-    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg),
-                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=300)
+def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path, chronos_train):
+    proc, out = chronos_train({"algorithm": "cem_lead", **TINY})
     assert proc.returncode == 0, proc.stderr
     pol = load_policy(out)
     assert pol.kind == KIND_LEAD

@@ -1,9 +1,6 @@
 """ca_plan_v1: a real TorchScript file saved, loaded back and run as the planner; its metadata
 checked; chronos-train on a plan YAML (tiny budget) as a subprocess."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -77,14 +74,8 @@ TINY = {"name": "tiny_plan", "seed": 3, "groups": 2, "episode_seconds": 30.0, "n
         "candidates": [{"margin": 0.003}, {"margin": 0.5}], "eval_seconds": 0}
 
 
-def test_chronos_train_plan_writes_a_loadable_policy_with_its_validation(tmp_path):
-    import yaml
-
-    cfg = tmp_path / "plan.yaml"
-    cfg.write_text(yaml.safe_dump({"algorithm": "plan", **TINY}))
-    out = tmp_path / "trained.pt"
-    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg),
-                           "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=300)
+def test_chronos_train_plan_writes_a_loadable_policy_with_its_validation(tmp_path, chronos_train):
+    proc, out = chronos_train({"algorithm": "plan", **TINY})
     assert proc.returncode == 0, proc.stderr
     pol = load_policy(out)
     table = pol.metadata["training_summary"]["candidates"]
@@ -93,17 +84,12 @@ def test_chronos_train_plan_writes_a_loadable_policy_with_its_validation(tmp_pat
     assert pol.metadata["plan_params"]["margin"] == best["candidate"]["margin"]
     assert (tmp_path / "trained.curves.csv").read_text().count("\n") == 3
     # the same config gives the same table (seeded)
-    out2 = tmp_path / "again.pt"
-    subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg), "--out", str(out2),
-                    "--no-progress"], capture_output=True, text=True, timeout=300, check=True)
+    proc, out2 = chronos_train({"algorithm": "plan", **TINY}, out_name="again.pt")
+    assert proc.returncode == 0, proc.stderr
     assert load_policy(out2).metadata["training_summary"]["candidates"] == table
 
 
-def test_a_broken_plan_config_names_the_field(tmp_path):
-    import yaml
-
-    cfg = tmp_path / "plan.yaml"
-    cfg.write_text(yaml.safe_dump({"algorithm": "plan", **TINY, "candidates": [{"horizon": 3}]}))
-    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg),
-                           "--out", str(tmp_path / "x.pt")], capture_output=True, text=True, timeout=120)
+def test_a_broken_plan_config_names_the_field(chronos_train):
+    proc, _ = chronos_train({"algorithm": "plan", **TINY, "candidates": [{"horizon": 3}]}, out_name="x.pt",
+                            progress=True, timeout=120)
     assert proc.returncode == 2 and "horizon" in proc.stderr

@@ -2,8 +2,6 @@
 
 import csv
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -61,13 +59,9 @@ def test_replay_buffer_wraps():
 
 @pytest.mark.integration
 @pytest.mark.slow
-def test_chronos_train_cli_writes_policy(tmp_path):
-    cfg = tmp_path / "tiny.yaml"
-    cfg.write_text("name: tiny\nseed: 2\nepisodes: 2\nlearning_starts: 10\nbatch_size: 8\n"
-                   "eval_seconds: 0\nenv:\n  episode_seconds: 0.2\n")
-    out = tmp_path / "tiny.pt"
-    p = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(cfg),
-                        "--out", str(out), "--no-progress"], capture_output=True, text=True, timeout=120)
+def test_chronos_train_cli_writes_policy(tmp_path, chronos_train):
+    p, out = chronos_train("name: tiny\nseed: 2\nepisodes: 2\nlearning_starts: 10\nbatch_size: 8\n"
+                           "eval_seconds: 0\nenv:\n  episode_seconds: 0.2\n", out_name="tiny.pt", timeout=120)
     assert p.returncode == 0, p.stderr
     pol = load_policy(out)
     assert pol.kind == "ca_dqn_v1" and pol.metadata["seed"] == 2
@@ -76,8 +70,5 @@ def test_chronos_train_cli_writes_policy(tmp_path):
     rows = list(csv.DictReader((tmp_path / "tiny.curves.csv").open()))
     assert len(rows) == 2 and (tmp_path / "tiny.curves.png").stat().st_size > 1000
     assert pol.q_values(np.zeros((1, 3))).shape == (1, 11)
-    bad = tmp_path / "bad.yaml"
-    bad.write_text("episodez: 3\n")
-    p = subprocess.run([sys.executable, "-m", "chronos_py.cli.train", "--config", str(bad),
-                        "--out", str(out)], capture_output=True, text=True, timeout=60)
+    p, _ = chronos_train("episodez: 3\n", out_name="tiny.pt", progress=True, timeout=60)
     assert p.returncode == 2 and "episodez" in p.stderr
