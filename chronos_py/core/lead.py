@@ -59,6 +59,13 @@ from .fields import reject_unknown_fields
 OFF_FREQUENCY_RATIO = 1.37
 
 
+def gated_law_frequency(law, feats: np.ndarray, omega_hat: np.ndarray) -> np.ndarray:
+    """omega_a (B,) from a float32 law module (e.g. TorchScript) on ``feats`` (B, 5) [x, 1 - |q_a|,
+    omega_hat, delta, g]: the module's correction added to the float64 ``omega_hat``, so that g = 0
+    (a zero correction) leaves the naive avatar's frequency exact, not rounded to float32."""
+    return omega_hat + (np.asarray(law(feats), float).reshape(-1) - feats[:, 2].astype(float))
+
+
 @dataclass(frozen=True)
 class LeadParams:
     """Parameters of :class:`LeadSeekingController` (scalars, or arrays (B,) for a batch)."""
@@ -207,11 +214,10 @@ class LeadSeekingController:
         else:
             cols = [x, xi[:, 1], omega_hat, self.delta] + ([self.gate] if self._any_gated else [])
             feats = np.column_stack(cols).astype(np.float32)
-            new = np.asarray(self.law(feats), float).reshape(-1)
             if self._any_gated:
-                # the module works in float32: add its correction to omega_hat, so that g = 0 (a
-                # zero correction) leaves the naive avatar's frequency exact, not rounded to float32
-                new = omega_hat + (new - feats[:, 2].astype(float))
+                new = gated_law_frequency(self.law, feats, omega_hat)
+            else:
+                new = np.asarray(self.law(feats), float).reshape(-1)
             self.last_xi = feats
         self.omega_a = np.where(any_obs, np.clip(new, *self.bounds), self.omega_a)
         return self.omega_a

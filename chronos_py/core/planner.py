@@ -45,6 +45,7 @@ import numpy as np
 from .angles import wrap
 from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
 from .fields import reject_unknown_fields
+from .lead import gated_law_frequency
 
 DEFAULT_LEADS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
 
@@ -353,7 +354,8 @@ class PlanningController:
                                                 shared_gain=bool(p.shared_gain))
         if p.max_diffusion is not None:
             model.noise_std = np.minimum(model.noise_std, np.sqrt(p.max_diffusion / self._h))
-        score = yield from predict_r_net(model, H[-(max_lag + 1):], adj, ks, omega_hat, np.asarray(p.leads),
+        leads = np.asarray(p.leads, float)
+        score = yield from predict_r_net(model, H[-(max_lag + 1):], adj, ks, omega_hat, leads,
                                          p.gain, int(round(p.horizon_s / self._h)), p.n_samples,
                                          self._rng, p.naive_pole_rate, p.chunk_steps)
         gain_vs_naive = score[:, 1:] - score[:, :1]  # (B, n_leads)
@@ -366,9 +368,9 @@ class PlanningController:
         choice = np.where(((choice >= 0) & (chosen_gain <= 0)) | ~modelled, -1, choice)
         self.choice = choice
         leading = choice >= 0
-        self.lead = np.where(leading, np.asarray(p.leads, float)[np.maximum(choice, 0)], np.nan)
+        self.lead = np.where(leading, leads[np.maximum(choice, 0)], np.nan)
         self.gate = leading.astype(float)
-        self.predicted_gain = np.where(leading, gain_vs_naive[rows, np.maximum(choice, 0)], 0.0)
+        self.predicted_gain = np.where(leading, chosen_gain, 0.0)  # a leading row kept its choice
         self.lag_s = model.lag_s
         self.model = model
         self.plans += 1
@@ -409,9 +411,6 @@ class PlanningController:
         if self.law is None:
             out = omega_hat + g * p.gain * wrap(delta - x)
         else:
-            inp = self.last_xi.astype(np.float32)
-            # the float32 module gives the correction; added to the float64 omega_hat so that
-            # g = 0 is the naive avatar to the last bit
-            out = omega_hat + g * (np.asarray(self.law(inp), float).reshape(-1) - inp[:, 2].astype(float))
+            out = gated_law_frequency(self.law, self.last_xi.astype(np.float32), omega_hat)
         self.omega_a = np.clip(out, *self.bounds)
         return self.omega_a

@@ -207,12 +207,13 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
         _fail(p, f"module returns shape {out.shape[1:]} per state, a {pol.kind} policy must give "
                  f"{pol.output_dim}")
     if pol.kind in LAW_KINDS:
-        _check_lead_module(pol)
+        _check_law_module(pol)
     return pol
 
 
-def _check_lead_module(pol: Policy) -> None:
-    """The module must compute the documented law with the metadata's gain (on probe inputs)."""
+def _check_law_module(pol: Policy) -> None:
+    """The module of a law kind (lead or plan) must compute the documented law with the metadata's
+    gain (on probe inputs)."""
     from chronos_py.core.angles import wrap
     from chronos_py.core.lead import LeadParams
 
