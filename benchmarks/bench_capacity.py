@@ -112,7 +112,8 @@ def loadgen(port: int, lo: int, hi: int, seconds: float) -> None:
 
 
 def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per_proc: int,
-            load: str = "synth", sections: bool = False, prepare_lead_ms: float = 1.0) -> dict:
+            load: str = "synth", sections: bool = False, prepare_lead_ms: float = 1.0,
+            post_view_pause_ms: float = 1.0) -> dict:
     from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
     from chronos_py.wire.zconfig import free_tcp_port, make_config
 
@@ -120,7 +121,8 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
     cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False)
     pids = list(range(1, n + 1))
     coord = Coordinator(session="cap", zenoh_config=cfg, roster=set(pids), realtime=realtime,
-                        record_views=False, prepare_lead_ms=prepare_lead_ms)
+                        record_views=False, prepare_lead_ms=prepare_lead_ms,
+                        post_view_pause_ms=post_view_pause_ms)
     coord.preload_policy(policy)
     procs = []
     with coord:
@@ -194,6 +196,8 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--policy", default=None)
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO tick thread")
+    ap.add_argument("--post-view-pause-ms", type=float, default=1.0,
+                    help="the tick thread's sleep after its last view (0: none, the behaviour before 2026-12-13)")
     ap.add_argument("--per-process", type=int, default=50, help="synthetic humans per load process")
     ap.add_argument("--keep-going", action="store_true", help="do not stop a graph at its first failure")
     ap.add_argument("--load", choices=("synth", "raw"), default="synth",
@@ -213,14 +217,16 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         policy = resolve_policy(args.policy, Path(tmp))
         print(f"capacity at 40 Hz, CA avatar ({Path(policy).name}) attached to all, {args.seconds:g} s "
-              f"per size, load={args.load}, realtime={args.realtime}", flush=True)
+              f"per size, load={args.load}, realtime={args.realtime}, "
+              f"post_view_pause_ms={args.post_view_pause_ms}", flush=True)
         rows, best, failed = [], {}, {}
         for graph in args.graphs:
             best[graph] = 0
             for n in args.sizes:
                 r = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
-                            args.sections, args.prepare_lead_ms)
+                            args.sections, args.prepare_lead_ms, args.post_view_pause_ms)
                 r["prepare_lead_ms"] = args.prepare_lead_ms
+                r["post_view_pause_ms"] = args.post_view_pause_ms
                 rows.append(r)
                 print(f"  {graph:8s} N={n:4d}  missed {r['missed']:4d}  late p99 {r['late_p99_ms']:7.3f} ms  "
                       f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms  "
@@ -233,7 +239,7 @@ def main(argv=None) -> int:
                         f"{k} {v:.3f}" for k, v in r["sections_mean_ms"].items()), flush=True)
                 if args.baseline:
                     b = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
-                                False, 0.0)
+                                False, 0.0, args.post_view_pause_ms)
                     b["prepare_lead_ms"] = 0.0
                     r["baseline"] = b
                     print(f"      baseline (views built at the deadline): processing p50 {b['views_p50_ms']:6.3f} "

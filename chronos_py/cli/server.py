@@ -71,6 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run the tick thread (and, below it, the hand-sample ingest thread) with "
                         "SCHED_FIFO (Linux, root/CAP_SYS_NICE) and lower the GIL switch interval to "
                         "0.25 ms: less jitter")
+    t.add_argument("--post-view-pause-ms", type=float, default=1.0,
+                   help="the tick thread sleeps this long after its last view, so that Zenoh's threads "
+                        "have the cores to send the views before the tick's other work (0: no pause)")
     t.add_argument("--prepare-lead-ms", type=float, default=1.0,
                    help="prepare each tick's views this long before its deadline (at least); the "
                         "tick then re-formats only those with samples that arrived since (0: all "
@@ -254,7 +257,8 @@ def main(argv: list[str] | None = None) -> int:
         sink, live = _live_sink(args, recorder)
         coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
                             tick_hz=args.tick_hz, avatar_integration=args.avatar_integration,
-                            realtime=args.realtime, prepare_lead_ms=args.prepare_lead_ms)
+                            realtime=args.realtime, prepare_lead_ms=args.prepare_lead_ms,
+                            post_view_pause_ms=args.post_view_pause_ms)
         if plan is None and args.avatar == "ca":
             coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
         elif plan is not None:

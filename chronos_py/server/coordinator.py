@@ -16,7 +16,10 @@ and take effect at the next tick.
 
 With ``realtime=True`` the tick thread runs SCHED_FIFO priority 10 and the ingest thread
 SCHED_FIFO 5 (so that it is never preempted by ordinary processes while it holds the GIL the
-tick is waiting for).
+tick is waiting for). Right after its last view the tick thread pauses ``post_view_pause_ms``
+(1 ms; skipped when the tick is past the first quarter of its period) before Algorithm 1, the
+avatar and the records: Zenoh's own threads, which are ordinary and which a running real-time
+thread keeps from a core, send the views meanwhile.
 
 Quiet window (``quiet_window=True``, the default): while the tick prepares its views, and from
 the tick's start until its last view is handed to Zenoh, the ingest and sink threads hold still
@@ -227,7 +230,8 @@ class Coordinator:
     more when preparing takes longer), 0 to build them at the deadline. ``tick_thread=False``:
     no tick thread; drive it with :meth:`manual_prepare` / :meth:`manual_tick`. ``realtime``: the
     tick thread runs SCHED_FIFO, and the interpreter's GIL switch interval is lowered to 0.25 ms
-    while the coordinator runs (restored on close).
+    while the coordinator runs (restored on close). ``post_view_pause_ms``: how long the tick
+    thread sleeps after its last view (0: not at all; see the module docstring).
     """
 
     def __init__(self, session: str = keys.DEFAULT_SESSION, zenoh_config=None, *, zenoh_session=None,
@@ -237,7 +241,7 @@ class Coordinator:
                  stale_after_s: float = 0.5, ping_interval_s: float = 0.5,
                  rate_limit_hz: float | None = None, record_views: bool = True,
                  realtime: bool = False, quiet_window: bool = True, hand_queue: int = 65536,
-                 prepare_lead_ms: float = 1.0, tick_thread: bool = True):
+                 prepare_lead_ms: float = 1.0, tick_thread: bool = True, post_view_pause_ms: float = 1.0):
         self.session_id = keys.check_session(session)
         self._zcfg = zenoh_config
         self._z = zenoh_session
@@ -250,6 +254,8 @@ class Coordinator:
         self.ping_ns = int(ping_interval_s * 1e9)
         self.record_views = record_views
         self.realtime = realtime
+        self.post_view_pause_s = max(0.0, float(post_view_pause_ms)) / 1e3
+        self.pause_within_ns = int(0.25e9 / self.tick_hz)  # pause only in the first quarter of the period
         self.clock = ServerClock()
         self.gate = InputGate(roster=set(roster) if roster else None,
                               rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
@@ -959,6 +965,14 @@ class Coordinator:
         self._publish_views(prep, k, view_ns, patched, now)
         if tr is not None:
             marks.append(("views", time.monotonic_ns()))
+        if (self.post_view_pause_s and self.tick_thread
+                and time.monotonic_ns() - wake_mono < self.pause_within_ns):
+            # the views are out and what follows has the rest of the period: a short sleep first
+            # gives Zenoh's threads (ordinary ones, which a running real-time thread keeps from a
+            # core) the cores to send them. The view's leg to a participant: 0.40-0.58 ms p50 /
+            # 0.9-1.1 ms p99 without it, 0.22-0.27 / 0.55-0.6 ms with 1 ms (docs/performance.md).
+            # Not when the tick is already late in its period (the rest must fit before the next)
+            time.sleep(self.post_view_pause_s)
         # ---- Algorithm 1 on this tick's samples, each with its own Δt from its client timestamps
         dts = np.full(n, self.dt)
         if rows.size:
