@@ -4,7 +4,8 @@ In the simulator a controller gets the humans' true phases every step. On the se
 per tick (25 ms at 40 Hz), the phases that Algorithm 1 (:mod:`phase_estimation`) estimates from the
 hand positions the participants publish, and inside a tick - the avatar integrates in substeps of
 its policy's Δt - those phases extrapolated with their tick-to-tick velocity
-(``chronos_py.server.avatar.AvatarHost``). :class:`EstimatedObservation` wraps a controller so that
+(``chronos_py.server.avatar.AvatarHost``; both use :func:`tick_velocity` and :func:`extrapolate`).
+:class:`EstimatedObservation` wraps a controller so that
 the simulator feeds it the same thing: per tick, the position of each human
 ``x = A± cos(theta) + motor_noise * N(0, 1)`` (half-cycle amplitudes A+ for |theta| <= pi/2, A-
 otherwise), one Algorithm 1 step on it, then the extrapolated estimates on every step of the tick.
@@ -24,6 +25,20 @@ from .angles import wrap
 from .phase_estimation import PhaseEstimatorParams, estimator_step, init_state, phase_to_position
 
 TICK_S = 0.025  # the server's tick (40 Hz)
+
+
+def tick_velocity(prev: np.ndarray | None, now: np.ndarray, tick_s: float) -> np.ndarray:
+    """Phase velocity (rad/s, the shape of ``now``) from two estimates one tick (``tick_s``) apart:
+    ``wrap(now - prev) / tick_s``; zeros when there is no previous estimate (``prev`` None)."""
+    if prev is None:
+        return np.zeros_like(now)
+    return wrap(now - prev) / tick_s
+
+
+def extrapolate(theta: np.ndarray, velocity: np.ndarray, elapsed_s: float) -> np.ndarray:
+    """The tick's estimate ``theta`` (rad) carried ``elapsed_s`` into the tick at ``velocity``
+    (rad/s), wrapped: what the server's avatar sees on the substeps between two ticks."""
+    return wrap(theta + velocity * elapsed_s)
 
 
 class EstimatedObservation:
@@ -76,9 +91,9 @@ class EstimatedObservation:
                 self._est = init_state(B * n_h, self.params)
             self._est = estimator_step(self._est, x.reshape(-1), self.tick_s, self.params)
             est = self._est.theta.reshape(B, n_h)
-            self._vel = (np.zeros_like(est) if self._held is None else wrap(est - self._held) / self.tick_s)
+            self._vel = tick_velocity(self._held, est, self.tick_s)
             self._held = est
-        seen = wrap(self._held + self._vel * self._since_tick)
+        seen = extrapolate(self._held, self._vel, self._since_tick)
         self._since_tick += dt
         out = self.inner.step(np.concatenate([seen, theta[:, -1:]], axis=1), observed, dt)
         self.omega_a = self.inner.omega_a

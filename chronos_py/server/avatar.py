@@ -23,6 +23,7 @@ import numpy as np
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.avatars import ACTIONS, FixedFrequencyController, NaiveController
+from chronos_py.core.observation import extrapolate, tick_velocity
 from chronos_py.core.phase_estimation import averaged_amplitudes, phase_to_position
 from chronos_py.wire.messages import X_LIMIT
 
@@ -132,11 +133,8 @@ class AvatarHost:
         observes and that are live), amplitudes (n,), ``amp_mask`` (n,) bool of participants whose
         amplitudes the avatar's position uses."""
         theta_h = np.asarray(theta_h, float)
-        n = theta_h.shape[0]
-        if self._prev_theta is None or self._prev_theta.shape != theta_h.shape:
-            vel = np.zeros(n)
-        else:
-            vel = wrap(theta_h - self._prev_theta) / self.tick_dt
+        same = self._prev_theta is not None and self._prev_theta.shape == theta_h.shape
+        vel = tick_velocity(self._prev_theta if same else None, theta_h, self.tick_dt)
         self._prev_theta = theta_h.copy()
         obs = np.asarray(observed, bool)
         self._acc += self.tick_dt
@@ -146,7 +144,7 @@ class AvatarHost:
         gain = self._gain(int(obs.sum()))
         for s in range(k):
             # humans' phases inside the tick, extrapolated from the tick's estimate (s = 0: now)
-            th = wrap(theta_h + vel * (s * self.step_dt))
+            th = extrapolate(theta_h, vel, s * self.step_dt)
             full = np.append(th, self.theta)[None, :]
             omega = float(np.asarray(self.controller.step(full, obs_full, self.step_dt))[0])
             coupling = gain * float(np.sin(th[obs] - self.theta).sum()) if obs.any() else 0.0

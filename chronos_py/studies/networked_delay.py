@@ -417,8 +417,10 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="output folder (summary.md, summary.json, recordings)")
     p.add_argument("--delays", default="0.2", help="reaction delays tau (s), comma-separated; one "
                                                    "session each (default 0.2)")
-    p.add_argument("--policy", default="auto", help="CA policy (bundled name or path; auto: a bundled "
-                                                    "ca_dqn_hist_v1 policy, else ca_dqn.pt, else ca_dqn_paper.pt)")
+    p.add_argument("--policy", default="auto", help="CA policy (bundled name or path; auto: "
+                                                    f"{' or '.join(AUTO_PREFERRED)} if bundled, else a "
+                                                    "bundled delay-robust policy, else "
+                                                    f"{', else '.join(AUTO_FALLBACK)})")
     p.add_argument("--protocol", default=DEFAULT_PROTOCOL, help="protocol (default %(default)s)")
     p.add_argument("--profile", default=DEFAULT_PROFILE, help="synthetic humans (default %(default)s)")
     p.add_argument("--trials", type=int, default=None, help="trials per condition (default: the protocol's)")

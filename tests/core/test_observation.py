@@ -5,7 +5,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from chronos_py.core.angles import wrap
-from chronos_py.core.observation import EstimatedObservation
+from chronos_py.core.observation import EstimatedObservation, extrapolate, tick_velocity
 from chronos_py.core.phase_estimation import estimator_step, init_state, phase_to_position
 
 
@@ -83,3 +83,20 @@ def test_rows_of_one_group_see_the_same_noise_and_runs_repeat(seed, noise):
     np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(a[:, 0], a[:, 2])
     assert not np.allclose(a[:, 0], a[:, 1])
+
+
+angles = st.floats(-50.0, 50.0, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(prev=st.lists(angles, min_size=1, max_size=6), step=st.floats(-3.0, 3.0), tick_s=st.floats(0.005, 0.1),
+       frac=st.floats(0.0, 1.0))
+def test_extrapolating_the_tick_velocity_goes_from_one_estimate_to_the_next(prev, step, tick_s, frac):
+    prev = np.array(prev)
+    now = prev + step  # less than pi apart: the velocity is the short way round
+    vel = tick_velocity(prev, now, tick_s)
+    assert np.allclose(vel, step / tick_s, rtol=1e-9, atol=1e-6)
+    mid = extrapolate(prev, vel, frac * tick_s)  # frac of the way, wrapped to (-pi, pi]
+    assert np.all((mid > -np.pi) & (mid <= np.pi))
+    assert np.allclose(np.cos(mid - (prev + frac * step)), 1.0, atol=1e-9)
+    assert np.array_equal(tick_velocity(None, now, tick_s), np.zeros_like(now))
