@@ -969,8 +969,8 @@ class Coordinator:
                 and time.monotonic_ns() - wake_mono < self.pause_within_ns):
             # the views are out and what follows has the rest of the period: a short sleep first
             # gives Zenoh's threads (ordinary ones, which a running real-time thread keeps from a
-            # core) the cores to send them. The view's leg to a participant: 0.40-0.58 ms p50 /
-            # 0.9-1.1 ms p99 without it, 0.22-0.27 / 0.55-0.6 ms with 1 ms (docs/performance.md).
+            # core) the cores to send them. The view's leg to a participant: 0.26-0.58 ms p50 /
+            # 0.83-1.05 ms p99 without it, 0.23-0.27 / 0.44-0.61 ms with 1 ms (docs/performance.md).
             # Not when the tick is already late in its period (the rest must fit before the next)
             time.sleep(self.post_view_pause_s)
         # ---- Algorithm 1 on this tick's samples, each with its own Δt from its client timestamps
