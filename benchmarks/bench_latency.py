@@ -39,6 +39,11 @@ import time
 import numpy as np
 
 
+def router_stamp_ns(sample) -> int | None:
+    """The router's reception timestamp of a Zenoh sample, realtime ns (None if unstamped)."""
+    return None if sample.timestamp is None else sample.timestamp.get_time_as_ntp64().as_nanos()
+
+
 def probe(port: int, seconds: float, session: str, align_ms: float | None) -> None:
     import zenoh
 
@@ -61,7 +66,8 @@ def probe(port: int, seconds: float, session: str, align_ms: float | None) -> No
         last_view[0] = t
         v = json.loads(s.payload.to_bytes())
         # the router stamps the server's own puts too: when view 2 entered the router (realtime ns)
-        put_ns = None if s.timestamp is None else s.timestamp.get_time_as_ntp64().as_nanos() - real_minus_mono
+        stamp = router_stamp_ns(s)
+        put_ns = None if stamp is None else stamp - real_minus_mono
         with lock:
             for ball in v["balls"]:
                 hit = sent.pop(ball["x"], None)
@@ -72,9 +78,9 @@ def probe(port: int, seconds: float, session: str, align_ms: float | None) -> No
         t = time.monotonic_ns()
         kind, t_sent = s.payload.to_bytes().split(b":")
         (raw_tick if kind == b"t" else raw).append(t - int(t_sent))
-        if s.timestamp is not None:  # the router's reception stamp (realtime ns)
-            (raw_tick_in if kind == b"t" else raw_in).append(
-                s.timestamp.get_time_as_ntp64().as_nanos() - real_minus_mono - int(t_sent))
+        stamp = router_stamp_ns(s)
+        if stamp is not None:
+            (raw_tick_in if kind == b"t" else raw_in).append(stamp - real_minus_mono - int(t_sent))
 
     subs = [b.declare_subscriber(keys.view(session, 2), on_view), b.declare_subscriber(keys.BENCH_RAW, on_raw)]
     toks = [a.liveliness().declare_token(keys.presence(session, 1)),
@@ -212,9 +218,8 @@ def main(argv=None) -> int:
         stats = coord.stats()
         to_mono = lambda t: t - coord.clock.wall0 + coord.clock.mono0  # noqa: E731
     while (sample := stamp_sub.try_recv()) is not None:
-        if sample.timestamp is not None:
-            router_stamp[json.loads(sample.payload.to_bytes())["seq"]] = \
-                sample.timestamp.get_time_as_ntp64().as_nanos()
+        if (stamp := router_stamp_ns(sample)) is not None:
+            router_stamp[json.loads(sample.payload.to_bytes())["seq"]] = stamp
     stamp_sub.undeclare()
     z.close()
     if not router_stamp:
