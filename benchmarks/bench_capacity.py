@@ -7,7 +7,8 @@ publishing) in other processes (one per 50 humans), or with ``--load raw`` from 
 (sine positions, views counted but not decoded) that leave more of the two cores to the server. A size passes when, over the measurement
 window, the tick missed no deadline and at least 95 % of the nominal samples (N x 40 Hz) were
 accepted. Prints per size: missed deadlines, tick lateness p99, server processing p50/p99 (tick
-start -> the last view handed to Zenoh), the whole tick's work p50/p99 (also the records and the
+start -> the last view handed to Zenoh) and, of it, the put loop alone (the first view's put -> the
+last one's: the Zenoh floor under the processing, whatever the formatting), the whole tick's work p50/p99 (also the records and the
 periodic clock pings / admission / control traffic that follow the views), accepted rate, and
 finally the largest passing size per graph next to the original Chronos' 7. ``--baseline`` runs
 each size a second time with the views built at the deadline (``--prepare-lead-ms 0``; the
@@ -118,7 +119,8 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
     from chronos_py.wire.zconfig import free_tcp_port, make_config
 
     port = free_tcp_port()
-    cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False)
+    cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False,
+                      entries=[e for e in os.environ.get("CAP_CFG", "").split(";") if e])
     pids = list(range(1, n + 1))
     coord = Coordinator(session="cap", zenoh_config=cfg, roster=set(pids), realtime=realtime,
                         record_views=False, prepare_lead_ms=prepare_lead_ms,
@@ -148,6 +150,7 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             coord.pacer.lateness.clear()
             coord.proc_ns.clear()
             coord.views_ns.clear()
+            coord.puts_ns.clear()
             if sections:
                 coord.trace = deque(maxlen=100_000)
             t0 = time.monotonic()
@@ -156,6 +159,7 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             late = np.asarray(coord.pacer.lateness, float)
             proc = np.asarray(coord.proc_ns, float)
             views = np.asarray(coord.views_ns, float)
+            puts = np.asarray(coord.puts_ns, float)
             trace = list(coord.trace or [])
             coord.trace = None
             missed = coord.pacer.missed - m0
@@ -183,6 +187,7 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             "late_p99_ms": pct_ms(late, 99), "late_max_ms": pct_ms(late, 100),
             "proc_max_ms": pct_ms(proc, 100),
             "views_p50_ms": pct_ms(views, 50), "views_p99_ms": pct_ms(views, 99),
+            "puts_p50_ms": pct_ms(puts, 50), "puts_p99_ms": pct_ms(puts, 99),
             "proc_p50_ms": pct_ms(proc, 50), "proc_p99_ms": pct_ms(proc, 99),
             "sections_mean_ms": sec, "load_avg_1min": os.getloadavg()[0],
             "accepted_rate": rate, "rejected": rejected,
@@ -229,7 +234,8 @@ def main(argv=None) -> int:
                 r["post_view_pause_ms"] = args.post_view_pause_ms
                 rows.append(r)
                 print(f"  {graph:8s} N={n:4d}  missed {r['missed']:4d}  late p99 {r['late_p99_ms']:7.3f} ms  "
-                      f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms  "
+                      f"processing p50 {r['views_p50_ms']:6.3f} p99 {r['views_p99_ms']:6.3f} ms "
+                      f"(the puts alone {r['puts_p50_ms']:6.3f} / {r['puts_p99_ms']:6.3f})  "
                       f"whole tick p50 {r['proc_p50_ms']:6.3f} p99 {r['proc_p99_ms']:6.3f} max {r['proc_max_ms']:6.2f} ms  "
                       f"late max {r['late_max_ms']:6.2f} ms  "
                       f"accepted {100 * r['accepted_rate']:5.1f} %  present {r['present']}  "

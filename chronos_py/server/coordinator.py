@@ -32,11 +32,12 @@ stamped on receipt, then validated right after the window (those arriving after 
 are patched into the views at the deadline).
 
 Per tick k, in this order: ``prepare_lead_ms`` (1 ms) before its deadline, the tick thread
-*prepares* it: installs a pending trial, handles presence / answers / pongs, and formats the
+*prepares* it: installs a pending trial, handles presence / answers / pongs, and writes the
 balls of every present participant's :class:`View` (its graph neighbours and the avatar, when
 attached, in the trial's anonymous slot order; balls only in ``countdown`` and ``trial``) from
-the samples accepted so far and the avatar as it will be shown. At the deadline: take the
-samples accepted since the last tick, re-format only the views showing a participant whose
+the samples accepted so far and the avatar as it will be shown (``viewbuf``: the views with the
+same number of balls are rows of one buffer, filled by one numpy gather). At the deadline: take
+the samples accepted since the last tick, re-write only the views showing a participant whose
 sample arrived after the preparation (or whose liveness changed), put every view — this is all
 a sample waits for on the server — and then, after the views: Algorithm 1 with each
 participant's own Δt (from its client timestamps), the order parameters, the records, and the
@@ -57,7 +58,6 @@ import threading
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, replace
-from operator import itemgetter
 from typing import Callable
 
 import numpy as np
@@ -65,8 +65,8 @@ import numpy as np
 from chronos_py.core.phase_estimation import (PhaseEstimatorParams, PhaseEstimatorState,
                                               estimator_step, init_state)
 from chronos_py.wire import keys
-from chronos_py.wire.codec import WireError, decode, encode, json_floats
-from chronos_py.wire.messages import (TRIAL_STATES, X_LIMIT, Admission, AnswerAck,
+from chronos_py.wire.codec import WireError, decode, encode
+from chronos_py.wire.messages import (TRIAL_STATES, Admission, AnswerAck,
                                       ClockPing, ClockPong, ControlEvent, Presence, QuestionnaireAnswer,
                                       QuestionnairePrompt, QuestionOption, View)
 from chronos_py.wire.records import (AvatarState, LatencySample, PhaseEstimates, RejectedInput,
@@ -76,51 +76,13 @@ from .avatar import AvatarHost, load_policy_controller
 from .clock import ClockStats, ServerClock, TickPacer
 from .ingest import InputGate
 from .trial import AVATAR, Routing, build_routing, from_setup
+from .viewbuf import ViewBlock, ball_texts, fixed_x, view_head, view_prefix, view_suffix
 
 log = logging.getLogger("chronos.server")
 
 Sink = Callable[[str, object, int], None]
 BALL_STATES = ("countdown", "trial")
 REALTIME_SWITCH_INTERVAL_S = 0.00025  # the interpreter's GIL switch interval with realtime=True
-
-
-_json_floats = json_floats
-
-
-def _getter(idx: list[int]) -> Callable[[list], tuple]:
-    """A C-level picker: f(seq) -> tuple(seq[i] for i in idx)."""
-    if not idx:
-        return lambda seq: ()
-    if len(idx) == 1:
-        i = idx[0]
-        return lambda seq: (seq[i],)
-    return itemgetter(*idx)
-
-
-def view_parts(pid: int, n_balls: int, instruction: str = "move") -> tuple[bytes, bytes, bytes]:
-    """``pid``'s View payload in parts: (prefix, %-template of the ``n_balls`` balls, suffix).
-
-    ``prefix + view_head(...) + balls % xs + suffix``, with the x values from :func:`_json_floats`,
-    is byte for byte ``View(...).model_dump_json()`` (tested).
-    """
-    balls = b",".join(b'{"slot":%d,"x":%%s}' % (k + 1) for k in range(n_balls))
-    return b'{"v":1,"participant":%d,' % pid, balls, b'],"instruction":"%s"}' % instruction.encode()
-
-
-def view_templates(pid: int, n_balls: int, instruction: str = "move") -> bytes:
-    """The %-template of ``pid``'s whole View payload: head (``%s``) then ``n_balls`` x values.
-
-    ``template % ((head,) + xs)`` with ``head`` from :func:`view_head` and the x values from
-    :func:`_json_floats` is byte for byte ``View(...).model_dump_json()`` (tested).
-    """
-    pre, balls, post = view_parts(pid, n_balls, instruction)
-    return pre + b"%s" + balls + post
-
-
-def view_head(tick: int, server_time_ns: int, state: str, trial_index: int | None) -> bytes:
-    ti = b"null" if trial_index is None else b"%d" % int(trial_index)
-    return b'"tick":%d,"server_time_ns":%d,"state":"%s","trial_index":%s,"balls":[' % (
-        tick, server_time_ns, state.encode(), ti)
 
 
 @dataclass
@@ -132,9 +94,11 @@ class _Prepared:
     routing: Routing | None
     present: tuple[int, ...]
     live: np.ndarray  # (n,) bool: rows shown, as of the preparation
-    xb: list | None  # x of every row (and the avatar last) as JSON bytes; None without balls
+    xq: np.ndarray | None  # (n+1,) x of every row and the avatar last, as View text (fixed_x); None without balls
     live_ext: np.ndarray | None
-    views: list  # per present viewer: [pid, publisher, prefix, balls, suffix]
+    # per present viewer: [pid, publisher, block, row in block, balls]: the payload is the block's
+    # row when block is not None (all its balls shown), else prefix + head + balls + suffix
+    views: list
     shown: object  # the AvatarStep the views show, or None
     row_of_view: dict
     # the whole payloads for the planned tick (index k, head), built ahead; None at the tick
@@ -142,12 +106,6 @@ class _Prepared:
     head: bytes | None = None
     payloads: list | None = None  # per view: bytes
     zpayloads: list | None = None  # the same as zenoh.ZBytes, ready to put
-
-
-def _payloads(views: list, head: bytes) -> list[bytes]:
-    """The whole View payloads of prepared ``views`` ([pid, publisher, prefix, balls, suffix]
-    each) around one tick's ``head``."""
-    return [pre + head + balls + post for _pid, _pub, pre, balls, post in views]
 
 
 def freeze_long_lived_objects() -> None:
@@ -318,6 +276,7 @@ class Coordinator:
         self.pacer: TickPacer | None = None
         self.proc_ns: deque = deque(maxlen=4096)  # whole tick (views, records, periodic traffic)
         self.views_ns: deque = deque(maxlen=4096)  # "server processing": tick start -> last view put
+        self.puts_ns: deque = deque(maxlen=4096)  # of which the put loop alone (first put -> last)
         self.wait_ns: deque = deque(maxlen=16384)
         self.counts: Counter = Counter()
         self._last_stats_ns = 0
@@ -328,7 +287,10 @@ class Coordinator:
         self._lead_memory: dict[str, object] = {}
         self._view_pubs: dict[int, object] = {}
         self._present_sorted: tuple[int, ...] | None = None  # cache, reset on presence changes
-        self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
+        self._v_idx: dict[int, np.ndarray] = {}  # viewer -> rows in slot order (-1 = the avatar)
+        self._v_block: dict[int, tuple[ViewBlock, int]] = {}  # viewer -> (its block, its row there)
+        self._v_ends: dict[int, tuple[bytes, bytes]] = {}  # viewer -> (payload prefix, suffix)
+        self._blocks: list[ViewBlock] = []
         self._v_viewers_of: dict[int, list[int]] = {}
         self._prep: _Prepared | None = None  # the next tick's views, prepared before its deadline
         self.prep_ns: deque = deque(maxlen=40)  # time each of the last preparations took
@@ -807,20 +769,28 @@ class Coordinator:
         self._m_obs = np.array([p in obs for p in members], dtype=bool)
         self._m_amp = np.array([p in (obs or att) for p in members], dtype=bool)
         self._m_net = np.array([p != routing.replaced for p in members], dtype=bool)
-        # per viewer: identity rows in slot order (-1 = the avatar), a picker of their x values and
-        # the %-template of the whole View payload (the instruction is fixed within a trial)
-        self._v_idx, self._v_tpl, self._v_get, self._v_ends = {}, {}, {}, {}
+        # per viewer: identity rows in slot order (-1 = the avatar) and the ends of its View payload
+        # (the instruction is fixed within a trial); the viewers who see the same number of balls
+        # share one ViewBlock, whose x values one numpy gather fills each tick
+        self._v_idx, self._v_block, self._v_ends = {}, {}, {}
         self._v_viewers_of = viewers_of = {}  # row -> the viewers whose balls show it
         beh = routing.spec.avatar.replaced_behaviour if routing.spec.avatar else "move"
+        by_size: dict[int, list[int]] = {}
         for v, idents in routing.slots.items():
             idx = [-1 if i == AVATAR else self._rows[i] for i in idents]
             instr = "rest" if (v == routing.replaced and beh == "rest") else "move"
             self._v_idx[v] = np.asarray(idx, dtype=np.int64)
-            self._v_get[v] = _getter(idx)
-            pre, self._v_tpl[v], post = view_parts(v, len(idx), instr)
-            self._v_ends[v] = (pre, post)
+            self._v_ends[v] = (view_prefix(v), view_suffix(instr))
+            by_size.setdefault(len(idx), []).append(v)
             for i in set(idx) - {-1}:
                 viewers_of.setdefault(i, []).append(v)
+        self._blocks = []
+        for m, vs in by_size.items():
+            block = ViewBlock(vs, np.array([self._v_idx[v] for v in vs], dtype=np.int64).reshape(len(vs), m),
+                              [self._v_ends[v][1] for v in vs])
+            self._blocks.append(block)
+            for j, v in enumerate(vs):
+                self._v_block[v] = (block, j)
         now = self.now_ns()
         slots = {str(v): {str(i + 1): ident for i, ident in enumerate(routing.identity_strings(v))}
                  for v in routing.slots}
@@ -836,7 +806,7 @@ class Coordinator:
         """Everything of the next tick's views that does not need the samples still to come: the
         pending trial, the events, each present viewer's balls from the samples staged so far
         and the avatar as it will be shown. Runs ``prepare_lead`` before the deadline (or at the
-        tick, when something changed meanwhile); the tick then re-formats only the viewers whose
+        tick, when something changed meanwhile); the tick then re-writes only the viewers whose
         balls changed since (late samples, liveness)."""
         t_start = time.monotonic_ns()
         now = self.clock.now_ns()
@@ -880,32 +850,36 @@ class Coordinator:
             with self._lock:
                 present = self._present_sorted = tuple(sorted(self._present))
         pubs = self._view_pubs
-        views = []  # per present viewer: [pid, publisher, pre, balls, post]
-        xb = live_ext = None
+        views = []  # per present viewer: [pid, publisher, block, row in block, prefix, balls, suffix]
+        xq = live_ext = None
         if show:
-            xs = np.clip(x_now, -X_LIMIT, X_LIMIT).tolist()
-            xs.append(shown.x if shown is not None else 0.0)  # index -1: the avatar (if any)
-            xb = _json_floats(xs)
+            # index -1: the avatar (if any)
+            xq = fixed_x(np.append(x_now, shown.x if shown is not None else 0.0))
             live_ext = np.append(live, host is not None)
             all_live = bool(live_ext.all())
+        blocks = self._v_block
         for pid in present:
             pub = pubs.get(pid)
             if pub is None:
                 pub = pubs[pid] = self._declare_view_pub(pid)
-            if show and pid in self._v_tpl:
+            if show and pid in blocks:
                 pre, post = self._v_ends[pid]
-                views.append([pid, pub, pre, self._balls(pid, xb, live_ext, all_live), post])
+                if all_live or live_ext[self._v_idx[pid]].all():  # the common case: its block's row
+                    block, j = blocks[pid]
+                    views.append([pid, pub, block, j, pre, b"", post])
+                else:
+                    views.append([pid, pub, None, 0, pre, ball_texts(self._v_idx[pid], xq, live_ext), post])
             else:
-                views.append([pid, pub, b'{"v":1,"participant":%d,' % pid, b"", b'],"instruction":"move"}'])
+                views.append([pid, pub, None, 0, view_prefix(pid), b"", view_suffix()])
         prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
-                         live=live, xb=xb, live_ext=live_ext, views=views, shown=shown,
+                         live=live, xq=xq, live_ext=live_ext, views=views, shown=shown,
                          row_of_view={v[0]: i for i, v in enumerate(views)})
         if deadline_mono is not None and self.pacer is not None:  # the whole payloads, ready to put
             import zenoh
 
             prep.k = self.pacer.index_of(deadline_mono)
             prep.head = head = view_head(prep.k, at, state, trial_index)
-            prep.payloads = _payloads(views, head)
+            prep.payloads = self._payloads(prep, head)
             prep.zpayloads = [zenoh.ZBytes(b) for b in prep.payloads]
         self._prep = prep
         self.prep_ns.append(time.monotonic_ns() - t_start)
@@ -915,12 +889,19 @@ class Coordinator:
         or ``fresh`` now) and last heard from (``recv_ns``) less than ``stale_after_s`` ago."""
         return ((self._est.n_samples > 0) | fresh) & ((t_ns - recv_ns) < self.stale_ns)
 
-    def _balls(self, pid: int, xb: list, live_ext: np.ndarray, all_live: bool) -> bytes:
-        """The ``balls`` array's content of ``pid``'s View (slot order; rows not live left out)."""
-        if all_live or live_ext[self._v_idx[pid]].all():  # the common case: one C-level format
-            return self._v_tpl[pid] % self._v_get[pid](xb)
-        return b",".join(b'{"slot":%d,"x":%s}' % (s_ + 1, xb[i]) for s_, i in enumerate(self._v_idx[pid])
-                         if live_ext[i])
+    def _payloads(self, prep: "_Prepared", head: bytes) -> list[bytes]:
+        """Every prepared view's whole payload around one tick's ``head``: the blocks' heads and x
+        values written (one gather per block), then each view's row copied out."""
+        views = prep.views
+        if prep.xq is not None and self._blocks:
+            if all([b.set_head(head) for b in self._blocks]):
+                for b in self._blocks:
+                    b.fill(prep.xq)
+            else:  # a head longer than the room kept for it (a tick beyond 10^13): unpadded views
+                for v in views:
+                    if v[2] is not None:
+                        v[2], v[5] = None, ball_texts(self._v_idx[v[0]], prep.xq)
+        return [v[2].payload(v[3]) if v[2] is not None else v[4] + head + v[5] + v[6] for v in views]
 
     def _tick(self, k: int, deadline_mono: int | None = None) -> None:
         """Tick ``k``; ``deadline_mono``: its scheduled time (monotonic ns), which the views carry as
@@ -942,7 +923,7 @@ class Coordinator:
         n = len(self._pids)
         with self._in_lock:
             rows = np.flatnonzero(self._in_fresh)
-            late = np.flatnonzero(self._in_late) if prep.xb is not None else None
+            late = np.flatnonzero(self._in_late) if prep.xq is not None else None
             if rows.size:
                 x_in, cl, rv = self._in_x[rows], self._in_cl[rows], self._in_rv[rows]
                 self._in_fresh[rows] = False
@@ -958,7 +939,7 @@ class Coordinator:
             marks = [("ingest", time.monotonic_ns())]
         # ---- views: re-format those whose balls changed since they were prepared, put them all
         patched = ()
-        if prep.xb is not None:
+        if prep.xq is not None:
             changed = np.flatnonzero(live != prep.live)
             if late.size or changed.size:
                 patched = self._patch_views(prep, late, changed, live)
@@ -1042,13 +1023,11 @@ class Coordinator:
             tr.append(out)
 
     def _patch_views(self, prep: "_Prepared", late: np.ndarray, changed: np.ndarray, live: np.ndarray) -> set:
-        """Re-format the prepared views that show a row with a sample staged after the preparation
+        """Re-write the prepared views that show a row with a sample staged after the preparation
         (``late``) or whose liveness changed since (``changed``); returns their indices."""
-        xb = prep.xb
+        xq = prep.xq
         if late.size:
-            vals = _json_floats(np.clip(self._x[late], -X_LIMIT, X_LIMIT).tolist())
-            for r, b in zip(late.tolist(), vals):
-                xb[r] = b
+            xq[late] = fixed_x(self._x[late])
         rows = np.union1d(late, changed)
         live_ext = np.append(live, prep.live_ext[-1])
         viewers_of, pos = self._v_viewers_of, prep.row_of_view
@@ -1057,12 +1036,21 @@ class Coordinator:
             todo.update(viewers_of.get(r, ()))
         self.counts["views_patched"] += len(todo)
         all_live = bool(live_ext.all())
-        views, done = prep.views, set()
+        views, done, refill = prep.views, set(), {}
+        blocks = self._v_block
         for pid in todo:
             i = pos.get(pid)
-            if i is not None and pid in self._v_tpl:
-                views[i][3] = self._balls(pid, xb, live_ext, all_live)
+            if i is not None and pid in blocks:
+                v = views[i]
+                if all_live or live_ext[self._v_idx[pid]].all():
+                    block, j = blocks[pid]
+                    v[2], v[3] = block, j
+                    refill.setdefault(block, []).append(j)
+                else:
+                    v[2], v[5] = None, ball_texts(self._v_idx[pid], xq, live_ext)
                 done.add(i)
+        for block, js in refill.items():  # one gather per block
+            block.fill(xq, np.asarray(js))
         return done
 
     def _publish_views(self, prep: "_Prepared", k: int, view_ns: int, patched, now: int) -> None:
@@ -1073,14 +1061,19 @@ class Coordinator:
         if prep.payloads is not None and prep.k == k:
             head, payloads, zps = prep.head, prep.payloads, prep.zpayloads
             for i in patched:
-                payloads[i] = _payloads(views[i:i + 1], head)[0]
+                v = views[i]
+                payloads[i] = v[2].payload(v[3]) if v[2] is not None else v[4] + head + v[5] + v[6]
+            t_puts = time.monotonic_ns()
             for i, v in enumerate(views):
                 v[1].put(payloads[i] if i in patched else zps[i])
         else:  # built at the tick (nothing prepared for it, or the planned tick was missed)
-            payloads = _payloads(views, view_head(k, view_ns, prep.state, prep.trial_index))
+            payloads = self._payloads(prep, view_head(k, view_ns, prep.state, prep.trial_index))
+            t_puts = time.monotonic_ns()
             for v, payload in zip(views, payloads):
                 v[1].put(payload)
-        self.views_ns.append(time.monotonic_ns() - self.tick_wake_mono_ns)
+        t_end = time.monotonic_ns()
+        self.views_ns.append(t_end - self.tick_wake_mono_ns)
+        self.puts_ns.append(t_end - t_puts)
         self._end_window()
         self.counts["views_sent"] += len(payloads)
         if self.record_views and self._sink.sink is not None:

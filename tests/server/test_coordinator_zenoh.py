@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
+from chronos_py.server.viewbuf import X_RESOLUTION
 from chronos_py.wire import AnswerAck, QuestionnaireAnswer, QuestionnairePrompt, decode, encode, keys
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
@@ -63,7 +64,7 @@ def test_views_presence_latency_questionnaire(port, tmp_path):
                     if ident != "avatar":
                         j = int(ident[1:])
                         ts = np.arange(n_sent) * 0.025
-                        assert np.min(np.abs(np.array([x_of(j, t) for t in ts[-12:]]) - b.x)) < 1e-9
+                        assert np.min(np.abs(np.array([x_of(j, t) for t in ts[-12:]]) - b.x)) <= X_RESOLUTION / 2 + 1e-12
                 ticks = [v.tick for _, v in c.views]
                 assert len(set(ticks)) == len(ticks)  # one view per tick
             # ---- avatar stepped; estimates recorded

@@ -5,10 +5,12 @@ views are prepared and when the tick runs, and publishes samples in between.
 """
 
 import math
+import re
 
 import pytest
 
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
+from chronos_py.server.viewbuf import X_RESOLUTION, X_WIDTH
 from chronos_py.wire import View
 
 from server_helpers import ScriptedClient, router_config, wait_for
@@ -22,6 +24,11 @@ def _tick_views(coord, clients):
     coord.manual_tick()
     assert wait_for(lambda: all(len(c.raw_views) > before[c.pid] for c in clients))
     return {c.pid: c.raw_views[-1] for c in clients}
+
+
+def _x_texts_are_fixed_width(raw: bytes) -> bool:
+    texts = re.findall(rb'"x":([^}]*)}', raw)
+    return len(texts) == len(View.model_validate_json(raw).balls) and all(len(t) == X_WIDTH for t in texts)
 
 
 def _balls(coord, raw, pid):
@@ -67,8 +74,8 @@ def test_late_samples_and_late_joiners_reach_the_views_of_their_tick(port):
                 others = {f"p{q}": latest[q] for q in latest if q != c.pid}
                 assert {k: v for k, v in balls.items() if k != "avatar"} == others
                 assert math.isfinite(balls["avatar"])
-                # the patched payload is the model's own encoding, byte for byte
-                assert View.model_validate_json(views[c.pid]).model_dump_json().encode() == views[c.pid]
+                # the patched payload is written like the others: every x in 8 characters
+                assert _x_texts_are_fixed_width(views[c.pid])
             assert coord.counts["views_patched"] >= 4
 
             # a tick with nothing late: the prepared views go out as prepared
@@ -113,7 +120,7 @@ def test_the_view_shows_the_avatar_state_that_the_record_of_its_tick_holds(port)
                 xs.append(_balls(coord, views[1], 1)["avatar"])
             assert wait_for(lambda: sum(1 for t, _ in records if t == "/avatar") >= 4)
             av = [m for t, m in records if t == "/avatar"][-4:]
-            assert [a.x for a in av] == pytest.approx(xs)
+            assert [a.x for a in av] == pytest.approx(xs, abs=X_RESOLUTION / 2 + 1e-12)
             # the first ball tick shows the initial phase; each later one 4 rad/s x 25 ms further
             assert av[0].theta == pytest.approx(0.0) and av[0].substeps == 0
             assert [b.theta - a.theta for a, b in zip(av, av[1:])] == pytest.approx([0.1] * 3)
@@ -154,7 +161,7 @@ def test_views_built_ahead_carry_their_tick_and_its_scheduled_time(port):
                 view = View.model_validate_json(views[c.pid])
                 assert view.tick == k
                 assert view.server_time_ns == coord.clock.to_server(coord.pacer.deadline(k))
-                assert View.model_validate_json(views[c.pid]).model_dump_json().encode() == views[c.pid]
+                assert _x_texts_are_fixed_width(views[c.pid])
             assert _balls(coord, views[2], 2) == {"p1": -2.0, "p3": 1.5}
             assert _balls(coord, views[1], 1) == {"p2": 1.0}
             assert _balls(coord, views[3], 3) == {"p2": 1.0}
