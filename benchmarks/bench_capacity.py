@@ -114,13 +114,12 @@ def loadgen(port: int, lo: int, hi: int, seconds: float) -> None:
 
 def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per_proc: int,
             load: str = "synth", sections: bool = False, prepare_lead_ms: float = 1.0,
-            post_view_pause_ms: float = 1.0) -> dict:
+            post_view_pause_ms: float = 1.0, zenoh_cfg: tuple = ()) -> dict:
     from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
     from chronos_py.wire.zconfig import free_tcp_port, make_config
 
     port = free_tcp_port()
-    cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False,
-                      entries=[e for e in os.environ.get("CAP_CFG", "").split(";") if e])
+    cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False, entries=zenoh_cfg)
     pids = list(range(1, n + 1))
     coord = Coordinator(session="cap", zenoh_config=cfg, roster=set(pids), realtime=realtime,
                         record_views=False, prepare_lead_ms=prepare_lead_ms,
@@ -212,6 +211,8 @@ def main(argv=None) -> int:
                     help="the coordinator's view preparation lead (0: views built at the deadline)")
     ap.add_argument("--baseline", action="store_true",
                     help="also run each size with --prepare-lead-ms 0 (same run) and print the ratio")
+    ap.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
+                    help="a zenoh config entry for the server, e.g. 'transport/shared_memory/enabled:false'")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--loadgen", nargs=4, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
@@ -229,7 +230,7 @@ def main(argv=None) -> int:
             best[graph] = 0
             for n in args.sizes:
                 r = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
-                            args.sections, args.prepare_lead_ms, args.post_view_pause_ms)
+                            args.sections, args.prepare_lead_ms, args.post_view_pause_ms, args.cfg)
                 r["prepare_lead_ms"] = args.prepare_lead_ms
                 r["post_view_pause_ms"] = args.post_view_pause_ms
                 rows.append(r)
@@ -245,7 +246,7 @@ def main(argv=None) -> int:
                         f"{k} {v:.3f}" for k, v in r["sections_mean_ms"].items()), flush=True)
                 if args.baseline:
                     b = run_one(n, graph, args.seconds, policy, args.realtime, args.per_process, args.load,
-                                False, 0.0, args.post_view_pause_ms)
+                                False, 0.0, args.post_view_pause_ms, args.cfg)
                     b["prepare_lead_ms"] = 0.0
                     r["baseline"] = b
                     print(f"      baseline (views built at the deadline): processing p50 {b['views_p50_ms']:6.3f} "

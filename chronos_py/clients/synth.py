@@ -41,6 +41,7 @@ import pydantic_core
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
+from chronos_py.server.viewbuf import read_fixed_balls
 from chronos_py.wire import keys
 from chronos_py.wire.codec import MAX_PAYLOAD_BYTES, WireError, decode, encode, hand_payload, json_floats
 from chronos_py.wire.messages import (MAX_PARTICIPANT_ID, TRIAL_STATES, X_LIMIT, AnswerAck, ClockPing,
@@ -111,11 +112,43 @@ def _fast_view(d) -> ViewArrays | None:
     return ViewArrays(pid, tick, state, ti, instr, slots, x)
 
 
+_VIEW_ENDS = (b'],"instruction":"move"}', b'],"instruction":"rest"}')
+_BALLS_KEY = b'"balls":['
+
+
+def _block_view(payload: bytes) -> ViewArrays | None:
+    """A View exactly as the server's ViewBlock writes it (``chronos_py.server.viewbuf``): the
+    balls read from their fixed layout with numpy, the rest parsed as JSON; else None.
+
+    The balls must be the last array before the closing ``"instruction"``, so no later key can
+    override them (a JSON object's last duplicate key wins, as in the model)."""
+    end = next((e for e in _VIEW_ENDS if payload.endswith(e)), None)
+    if end is None:
+        return None
+    i = payload.rfind(_BALLS_KEY)
+    if i < 0:
+        return None
+    balls = read_fixed_balls(payload[i + len(_BALLS_KEY):len(payload) - len(end)])
+    if balls is None:
+        return None
+    try:
+        rest = _fast_view(pydantic_core.from_json(payload[:i + len(_BALLS_KEY)] + end, allow_inf_nan=False))
+    except ValueError:
+        return None
+    if rest is None or rest.slots.size:
+        return None
+    return rest._replace(slots=balls[0], x=balls[1])
+
+
 def view_arrays(payload: bytes, where: str = "?") -> ViewArrays:
-    """Decode a View payload straight to arrays: a fast path (one JSON parse, checks done on whole
-    lists) for payloads that plainly satisfy the model; anything else goes through the model,
-    so the same payloads are refused with the same :class:`WireError` as ``decode(payload, View)``."""
+    """Decode a View payload straight to arrays: the server's own fixed layout read with numpy
+    (:func:`_block_view`), else a fast path (one JSON parse, checks done on whole lists) for
+    payloads that plainly satisfy the model; anything else goes through the model, so the same
+    payloads are refused with the same :class:`WireError` as ``decode(payload, View)``."""
     if len(payload) <= MAX_PAYLOAD_BYTES:
+        fast = _block_view(payload)
+        if fast is not None:
+            return fast
         try:
             fast = _fast_view(pydantic_core.from_json(payload, allow_inf_nan=False))
         except ValueError:

@@ -17,6 +17,8 @@ the model would write, its x rounded to 1e-5 (tested).
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from chronos_py.wire.messages import TRIAL_STATES, X_LIMIT
@@ -128,3 +130,54 @@ class ViewBlock:
 
     def payload(self, j: int) -> bytes:
         return self.buf[j].tobytes()
+
+
+@lru_cache(maxsize=64)
+def _ball_template(n: int, width: int) -> tuple[bytes, int]:
+    """The balls of a block of n slots as written, x fields blank, with a trailing comma (so that
+    every ball is one row of the same stride), and the column where each x starts."""
+    balls = b",".join(b'{"slot":%*d,"x":%s}' % (width, k + 1, b" " * X_WIDTH) for k in range(n)) + b","
+    return balls, len(b'{"slot":%*d,"x":' % (width, 1))
+
+
+# an x text's bytes by class (digit, sign or space, point, anything else) for one bytes.translate
+_X_CLASS = b"".join(b"d" if 48 <= b <= 57 else b"s" if b in b" -" else b"p" if b == ord(".") else b"x"
+                    for b in range(256))
+_X_PATTERN = b"sdp" + b"d" * X_DECIMALS
+_X_WEIGHT = np.array([0, 10**X_DECIMALS, 0] + [10**p for p in range(X_DECIMALS - 1, -1, -1)], np.int64)
+
+
+def read_fixed_balls(content: bytes) -> tuple[np.ndarray, np.ndarray] | None:
+    """The (slots, x) of a ``balls`` array's content exactly as :class:`ViewBlock` writes it
+    (leading padding included), or None when it is anything else (then parse it as JSON).
+
+    Everything but the x texts is compared with the block layout byte for byte, so what is
+    accepted is exactly slots 1..n in order, each with an x of the form ``[ -]d.ddddd`` in
+    [-X_LIMIT, X_LIMIT]; each x is the float a JSON parser gives for its text (q / 10^5, with q
+    an exact integer, is the correctly rounded decimal)."""
+    content = content.lstrip(b" ")
+    if not content.startswith(b'{"slot":'):
+        return None
+    width = content.find(b",", 8) - 8
+    if width < 1:
+        return None
+    stride = 23 + width
+    n, rest = divmod(len(content) + 1, stride)
+    if rest or n < 1 or len(str(n)) != width:
+        return None
+    tpl, xo = _ball_template(n, width)
+    got = np.frombuffer(content + b",", np.uint8).reshape(n, stride)
+    xs = got[:, xo:xo + X_WIDTH]
+    blank = got.copy()
+    blank[:, xo:xo + X_WIDTH] = _SPACE
+    if blank.tobytes() != tpl or xs.tobytes().translate(_X_CLASS) != _X_PATTERN * n:
+        return None
+    q = (xs.astype(np.int64) - ord("0")) @ _X_WEIGHT  # the x in units of 1e-5, unsigned
+    if q.max() > X_LIMIT * 10**X_DECIMALS:
+        return None
+    x = q / float(10**X_DECIMALS)
+    np.negative(x, out=x, where=xs[:, 0] == _MINUS)
+    return np.arange(1, n + 1, dtype=np.int64), x
+
+
+_SPACE, _MINUS = ord(" "), ord("-")

@@ -79,3 +79,62 @@ def test_fast_view_refuses_or_accepts_exactly_as_the_model(payload):
 def test_hand_payload_equals_the_model(pid, seq, t, x, device, instance):
     m = HandSample(participant=pid, seq=seq, client_time_ns=t, x=x, device=device, instance=instance)
     assert hand_payload(pid, seq, t, json_floats([x])[0], device, instance) == encode(m)
+
+
+# ---- the server's own fixed layout (chronos_py.server.viewbuf), read with numpy
+
+def _block_payload(pid, m, xs, head=None, instr="move", seed=0):
+    from chronos_py.server.viewbuf import ViewBlock, fixed_x, view_head, view_suffix
+
+    idx = np.random.default_rng(seed).permutation(len(xs))[:m] - 1  # -1: the last x, the avatar's
+    block = ViewBlock([pid], idx[None, :], [view_suffix(instr)])
+    block.set_head(head or view_head(5, 10, "trial", 0))
+    block.fill(fixed_x(np.asarray(xs, float)))
+    return block.payload(0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(pid=st.integers(1, 9999), data=st.data(), m=st.integers(1, 120), instr=st.sampled_from(["move", "rest"]))
+def test_block_payloads_are_read_from_their_layout_exactly_as_the_model_reads_them(pid, data, m, instr):
+    from chronos_py.clients.synth import _block_view
+
+    xs = data.draw(st.lists(positions, min_size=m + 1, max_size=m + 1))
+    payload = _block_payload(pid, m, xs, instr=instr, seed=m)
+    fast = _block_view(payload)
+    assert fast is not None  # the layout path, not the JSON fallback
+    assert _same(fast, ViewArrays.from_view(decode(payload, View)))
+    assert _same(view_arrays(payload), fast)
+
+
+def _altered():
+    good = _block_payload(3, 12, np.linspace(-5, 5, 13))
+    i = good.index(b'"x":') + 4  # the first x text
+    yield good.replace(b'"x":', b'"x" :', 1)  # still JSON, not the layout: the JSON path
+    yield good[:i] + b" 6.00000" + good[i + 8:]  # out of range
+    yield good[:i] + b"-0.00000" + good[i + 8:]  # -0.0: allowed
+    yield good[:i] + b" 1.0000e" + good[i + 8:]  # not a number
+    yield good[:i] + b"+1.00000" + good[i + 8:]  # not JSON
+    yield good[:i] + b" 1.00 00" + good[i + 8:]
+    yield good.replace(b'{"slot": 2,', b'{"slot": 3,', 1)  # slots out of order: valid JSON, a View
+    yield good.replace(b'{"slot": 2,', b'{"slot":02,', 1)  # not JSON
+    yield good.replace(b'],"instruction":"move"}', b'],"instruction":"move","balls":[]}')  # a later key
+    yield good.replace(b'{"v":1,', b'{"v":1,"balls":[{"slot":1,"x":0.5}],', 1)  # an earlier key: ours wins
+    yield good.replace(b'"balls":[', b'"balls":[{"slot":1,"x":0.5},', 1)  # an extra, unpadded ball
+    yield good[:-1]  # truncated
+    yield good.replace(b'"state":"trial"', b'"state":"dancing"')
+    yield good.replace(b'"participant":3,', b'"participant":0,')
+
+
+@pytest.mark.parametrize("payload", list(_altered()))
+def test_altered_block_payloads_are_refused_or_accepted_exactly_as_the_model(payload):
+    test_fast_view_refuses_or_accepts_exactly_as_the_model(payload)
+
+
+def test_the_layout_path_reads_a_two_hundred_ball_view():
+    from chronos_py.clients.synth import _block_view
+
+    xs = np.random.default_rng(1).uniform(-5, 5, 201)
+    payload = _block_payload(17, 200, xs, seed=2)
+    fast = _block_view(payload)
+    assert fast is not None and fast.slots.tolist() == list(range(1, 201))
+    assert _same(fast, ViewArrays.from_view(decode(payload, View)))
