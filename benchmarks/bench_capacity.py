@@ -13,7 +13,8 @@ periodic clock pings / admission / control traffic that follow the views), accep
 finally the largest passing size per graph next to the original Chronos' 7. ``--baseline`` runs
 each size a second time with the views built at the deadline (``--prepare-lead-ms 0``; the
 avatar still steps after the views) and prints the processing ratio. ``--sections``
-adds the mean time per section of the tick (ingest, estimator, avatar, order, views, records,
+adds the mean time per section of the tick (ingest, patch: re-writing the views a late sample
+is in, views, estimator, avatar, order, records,
 periodic).
 
 The CA policy: ``--policy`` (a TorchScript file with its metadata), else the bundled
@@ -187,6 +188,9 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             "proc_max_ms": pct_ms(proc, 100),
             "views_p50_ms": pct_ms(views, 50), "views_p99_ms": pct_ms(views, 99),
             "puts_p50_ms": pct_ms(puts, 50), "puts_p99_ms": pct_ms(puts, 99),
+            # per tick, processing minus its put loop: waking, taking the samples, re-writing views
+            "before_puts_p50_ms": pct_ms(views[-len(puts):] - puts if puts.size else puts, 50),
+            "before_puts_p99_ms": pct_ms(views[-len(puts):] - puts if puts.size else puts, 99),
             "proc_p50_ms": pct_ms(proc, 50), "proc_p99_ms": pct_ms(proc, 99),
             "sections_mean_ms": sec, "load_avg_1min": os.getloadavg()[0],
             "accepted_rate": rate, "rejected": rejected,
