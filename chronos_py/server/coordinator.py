@@ -101,8 +101,6 @@ class _Prepared:
     views: list
     shown: object  # the AvatarStep the views show, or None
     row_of_view: dict
-    # per block of the routing (Coordinator._blocks order): each block row's view index, -1 if absent
-    block_views: list | None = None
     # the whole payloads for the planned tick (index k, head), built ahead; None at the tick
     k: int | None = None
     head: bytes | None = None
@@ -293,8 +291,6 @@ class Coordinator:
         self._v_block: dict[int, tuple[ViewBlock, int]] = {}  # viewer -> (its block, its row there)
         self._v_ends: dict[int, tuple[bytes, bytes]] = {}  # viewer -> (payload prefix, suffix)
         self._blocks: list[ViewBlock] = []
-        self._v_rows_shown = np.zeros(0, dtype=np.int64)  # the rows some view shows
-        self._v_shows_avatar = False
         self._v_viewers_of: dict[int, list[int]] = {}
         self._prep: _Prepared | None = None  # the next tick's views, prepared before its deadline
         self.prep_ns: deque = deque(maxlen=40)  # time each of the last preparations took
@@ -788,8 +784,6 @@ class Coordinator:
             by_size.setdefault(len(idx), []).append(v)
             for i in set(idx) - {-1}:
                 viewers_of.setdefault(i, []).append(v)
-        self._v_rows_shown = np.array(sorted(viewers_of), dtype=np.int64)
-        self._v_shows_avatar = any(AVATAR in idents for idents in routing.slots.values())
         self._blocks = []
         for m, vs in by_size.items():
             block = ViewBlock(vs, np.array([self._v_idx[v] for v in vs], dtype=np.int64).reshape(len(vs), m),
@@ -880,10 +874,6 @@ class Coordinator:
         prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
                          live=live, xq=xq, live_ext=live_ext, views=views, shown=shown,
                          row_of_view={v[0]: i for i, v in enumerate(views)})
-        if show:
-            pos = prep.row_of_view
-            prep.block_views = [np.array([pos.get(v, -1) for v in b.viewers], dtype=np.int64)
-                                for b in self._blocks]
         if deadline_mono is not None and self.pacer is not None:  # the whole payloads, ready to put
             import zenoh
 
@@ -1040,30 +1030,14 @@ class Coordinator:
         xq = prep.xq
         if late.size:
             xq[late] = fixed_x(self._x[late])
-        live_ext = np.append(live, prep.live_ext[-1])
-        all_live = bool(live_ext.all())
-        viewers_of, pos = self._v_viewers_of, prep.row_of_view
-        if (prep.block_views is not None and live[self._v_rows_shown].all()
-                and (prep.live_ext[-1] or not self._v_shows_avatar)
-                and not any(r in viewers_of for r in changed.tolist())):
-            # the common case: every ball of every view shown, now and at the preparation, so every
-            # view of the trial is its block's row; re-write the rows that show a late sample, one
-            # gather per block
-            done = set()
-            for block, view_index in zip(self._blocks, prep.block_views):
-                hit = [block.showing[r] for r in late.tolist() if r in block.showing]
-                if hit:
-                    js = np.unique(np.concatenate(hit))
-                    block.fill(xq, js)
-                    vi = view_index[js]
-                    done.update(vi[vi >= 0].tolist())
-            self.counts["views_patched"] += len(done)
-            return done
         rows = np.union1d(late, changed)
+        live_ext = np.append(live, prep.live_ext[-1])
+        viewers_of, pos = self._v_viewers_of, prep.row_of_view
         todo = set()
         for r in rows.tolist():
             todo.update(viewers_of.get(r, ()))
         self.counts["views_patched"] += len(todo)
+        all_live = bool(live_ext.all())
         views, done, refill = prep.views, set(), {}
         blocks = self._v_block
         for pid in todo:

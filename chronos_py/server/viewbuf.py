@@ -104,13 +104,6 @@ class ViewBlock:
         self.buf = np.frombuffer(b"".join(rows), np.uint8).reshape(len(rows), n_bytes).copy()
         self._head = self.buf[:, pw:pw + HEAD_WIDTH]
         self.row = {v: j for j, v in enumerate(self.viewers)}
-        # x row -> the block rows (viewers) that show it, to re-write only those
-        flat = self.idx.ravel()
-        order = np.argsort(flat, kind="stable")
-        by_row, js = flat[order], order // max(m, 1)
-        cut = np.flatnonzero(np.diff(by_row)) + 1
-        self.showing: dict[int, np.ndarray] = {} if not flat.size else {
-            int(r[0]): np.unique(j) for r, j in zip(np.split(by_row, cut), np.split(js, cut))}
         self._x = None
         if m and rows:
             stride = len(b'{"slot":%*d,"x":%s},' % (width, 1, b" " * X_WIDTH))

@@ -109,14 +109,3 @@ def test_two_hundred_balls_keep_every_x_at_its_place():
         v = decode(block.payload(j), View)
         assert [b.slot for b in v.balls] == list(range(1, 201))
         assert np.allclose([b.x for b in v.balls], x[idx[j]], atol=X_RESOLUTION / 2 + 1e-12)
-
-
-@settings(max_examples=100, deadline=None)
-@given(data=st.data(), n_viewers=st.integers(1, 8), m=st.integers(0, 12))
-def test_a_block_knows_which_of_its_viewers_show_each_row(data, n_viewers, m):
-    idx = np.array([data.draw(st.lists(st.integers(-1, 9), min_size=m, max_size=m)) for _ in range(n_viewers)],
-                   dtype=np.int64).reshape(n_viewers, m)
-    block = ViewBlock(list(range(1, n_viewers + 1)), idx, [view_suffix()] * n_viewers)
-    for r in range(-1, 10):
-        want = [j for j in range(n_viewers) if r in idx[j]]
-        assert block.showing.get(r, np.zeros(0, np.int64)).tolist() == want
