@@ -41,7 +41,7 @@ import pydantic_core
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
-from chronos_py.server.viewbuf import read_fixed_balls
+from chronos_py.wire.viewbuf import read_fixed_balls
 from chronos_py.wire import keys
 from chronos_py.wire.codec import MAX_PAYLOAD_BYTES, WireError, decode, encode, hand_payload, json_floats
 from chronos_py.wire.messages import (MAX_PARTICIPANT_ID, TRIAL_STATES, X_LIMIT, AnswerAck, ClockPing,
@@ -117,7 +117,7 @@ _BALLS_KEY = b'"balls":['
 
 
 def _block_view(payload: bytes) -> ViewArrays | None:
-    """A View exactly as the server's ViewBlock writes it (``chronos_py.server.viewbuf``): the
+    """A View exactly as the server's ViewBlock writes it (``chronos_py.wire.viewbuf``): the
     balls read from their fixed layout with numpy, the rest parsed as JSON; else None.
 
     The balls must be the last array before the closing ``"instruction"``, so no later key can

@@ -35,9 +35,9 @@ Per tick k, in this order: ``prepare_lead_ms`` (1 ms) before its deadline, the t
 *prepares* it: installs a pending trial, handles presence / answers / pongs, and writes the
 balls of every present participant's :class:`View` (its graph neighbours and the avatar, when
 attached, in the trial's anonymous slot order; balls only in ``countdown`` and ``trial``) from
-the samples accepted so far and the avatar as it will be shown (``viewbuf``: the views with the
-same number of balls are rows of one buffer, filled by one numpy gather). At the deadline: take
-the samples accepted since the last tick, re-write only the views showing a participant whose
+the samples accepted so far and the avatar as it will be shown (``chronos_py.wire.viewbuf``: the
+views with the same number of balls are rows of one buffer, filled by one numpy gather). At the
+deadline: take the samples accepted since the last tick, re-write only the views showing a participant whose
 sample arrived after the preparation (or whose liveness changed), put every view — this is all
 a sample waits for on the server — and then, after the views: Algorithm 1 with each
 participant's own Δt (from its client timestamps), the order parameters, the records, and the
@@ -71,12 +71,12 @@ from chronos_py.wire.messages import (TRIAL_STATES, Admission, AnswerAck,
                                       QuestionnairePrompt, QuestionOption, View)
 from chronos_py.wire.records import (AvatarState, LatencySample, PhaseEstimates, RejectedInput,
                                      SlotAssignment, StateChange, TickStats, TrialConfig)
+from chronos_py.wire.viewbuf import ViewBlock, ball_texts, fixed_x, view_head, view_prefix, view_suffix
 
 from .avatar import AvatarHost, load_policy_controller
 from .clock import ClockStats, ServerClock, TickPacer
 from .ingest import InputGate
 from .trial import AVATAR, Routing, build_routing, from_setup
-from .viewbuf import ViewBlock, ball_texts, fixed_x, view_head, view_prefix, view_suffix
 
 log = logging.getLogger("chronos.server")
 
@@ -96,8 +96,7 @@ class _Prepared:
     live: np.ndarray  # (n,) bool: rows shown, as of the preparation
     xq: np.ndarray | None  # (n+1,) x of every row and the avatar last, as View text (fixed_x); None without balls
     live_ext: np.ndarray | None
-    # per present viewer: [pid, publisher, block, row in block, balls]: the payload is the block's
-    # row when block is not None (all its balls shown), else prefix + head + balls + suffix
+    # per present viewer: [pid, publisher, prefix, suffix, block, row in block, balls] (see _view_payload)
     views: list
     shown: object  # the AvatarStep the views show, or None
     row_of_view: dict
@@ -106,6 +105,14 @@ class _Prepared:
     head: bytes | None = None
     payloads: list | None = None  # per view: bytes
     zpayloads: list | None = None  # the same as zenoh.ZBytes, ready to put
+
+
+def _view_payload(view: list, head: bytes) -> bytes:
+    """A prepared view's whole payload around one tick's ``head``: its block's row when it has
+    one (every ball it shows is shown; the block's head already written), else
+    prefix + head + balls + suffix."""
+    _pid, _pub, pre, post, block, j, balls = view
+    return block.payload(j) if block is not None else pre + head + balls + post
 
 
 def freeze_long_lived_objects() -> None:
@@ -863,14 +870,9 @@ class Coordinator:
             if pub is None:
                 pub = pubs[pid] = self._declare_view_pub(pid)
             if show and pid in blocks:
-                pre, post = self._v_ends[pid]
-                if all_live or live_ext[self._v_idx[pid]].all():  # the common case: its block's row
-                    block, j = blocks[pid]
-                    views.append([pid, pub, block, j, pre, b"", post])
-                else:
-                    views.append([pid, pub, None, 0, pre, ball_texts(self._v_idx[pid], xq, live_ext), post])
+                views.append([pid, pub, *self._v_ends[pid], *self._view_balls(pid, xq, live_ext, all_live)])
             else:
-                views.append([pid, pub, None, 0, view_prefix(pid), b"", view_suffix()])
+                views.append([pid, pub, view_prefix(pid), view_suffix(), None, 0, b""])
         prep = _Prepared(state=state, trial_index=trial_index, routing=routing, present=present,
                          live=live, xq=xq, live_ext=live_ext, views=views, shown=shown,
                          row_of_view={v[0]: i for i, v in enumerate(views)})
@@ -889,6 +891,13 @@ class Coordinator:
         or ``fresh`` now) and last heard from (``recv_ns``) less than ``stale_after_s`` ago."""
         return ((self._est.n_samples > 0) | fresh) & ((t_ns - recv_ns) < self.stale_ns)
 
+    def _view_balls(self, pid: int, xq: np.ndarray, live_ext: np.ndarray, all_live: bool) -> tuple:
+        """(block, row, balls) of ``pid``'s view: its block's row when every ball it shows is
+        shown (the common case), else no block and the balls unpadded, the unshown left out."""
+        if all_live or live_ext[self._v_idx[pid]].all():
+            return (*self._v_block[pid], b"")
+        return None, 0, ball_texts(self._v_idx[pid], xq, live_ext)
+
     def _payloads(self, prep: "_Prepared", head: bytes) -> list[bytes]:
         """Every prepared view's whole payload around one tick's ``head``: the blocks' heads and x
         values written (one gather per block), then each view's row copied out."""
@@ -899,9 +908,9 @@ class Coordinator:
                     b.fill(prep.xq)
             else:  # a head longer than the room kept for it (a tick beyond 10^13): unpadded views
                 for v in views:
-                    if v[2] is not None:
-                        v[2], v[5] = None, ball_texts(self._v_idx[v[0]], prep.xq)
-        return [v[2].payload(v[3]) if v[2] is not None else v[4] + head + v[5] + v[6] for v in views]
+                    if v[4] is not None:
+                        v[4:7] = None, 0, ball_texts(self._v_idx[v[0]], prep.xq)
+        return [_view_payload(v, head) for v in views]
 
     def _tick(self, k: int, deadline_mono: int | None = None) -> None:
         """Tick ``k``; ``deadline_mono``: its scheduled time (monotonic ns), which the views carry as
@@ -1039,17 +1048,13 @@ class Coordinator:
         self.counts["views_patched"] += len(todo)
         all_live = bool(live_ext.all())
         views, done, refill = prep.views, set(), {}
-        blocks = self._v_block
         for pid in todo:
             i = pos.get(pid)
-            if i is not None and pid in blocks:
+            if i is not None and pid in self._v_block:
                 v = views[i]
-                if all_live or live_ext[self._v_idx[pid]].all():
-                    block, j = blocks[pid]
-                    v[2], v[3] = block, j
-                    refill.setdefault(block, []).append(j)
-                else:
-                    v[2], v[5] = None, ball_texts(self._v_idx[pid], xq, live_ext)
+                v[4:7] = self._view_balls(pid, xq, live_ext, all_live)
+                if v[4] is not None:
+                    refill.setdefault(v[4], []).append(v[5])
                 done.add(i)
         for block, js in refill.items():  # one gather per block
             block.fill(xq, np.asarray(js))
@@ -1063,8 +1068,7 @@ class Coordinator:
         if prep.payloads is not None and prep.k == k:
             head, payloads, zps = prep.head, prep.payloads, prep.zpayloads
             for i in patched:
-                v = views[i]
-                payloads[i] = v[2].payload(v[3]) if v[2] is not None else v[4] + head + v[5] + v[6]
+                payloads[i] = _view_payload(views[i], head)
             t_puts = time.monotonic_ns()
             for i, v in enumerate(views):
                 v[1].put(payloads[i] if i in patched else zps[i])

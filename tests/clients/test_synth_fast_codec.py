@@ -81,10 +81,10 @@ def test_hand_payload_equals_the_model(pid, seq, t, x, device, instance):
     assert hand_payload(pid, seq, t, json_floats([x])[0], device, instance) == encode(m)
 
 
-# ---- the server's own fixed layout (chronos_py.server.viewbuf), read with numpy
+# ---- the server's own fixed layout (chronos_py.wire.viewbuf), read with numpy
 
 def _block_payload(pid, m, xs, head=None, instr="move", seed=0):
-    from chronos_py.server.viewbuf import ViewBlock, fixed_x, view_head, view_suffix
+    from chronos_py.wire.viewbuf import ViewBlock, fixed_x, view_head, view_suffix
 
     idx = np.random.default_rng(seed).permutation(len(xs))[:m] - 1  # -1: the last x, the avatar's
     block = ViewBlock([pid], idx[None, :], [view_suffix(instr)])

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
-from chronos_py.server.viewbuf import X_RESOLUTION
+from chronos_py.wire.viewbuf import X_RESOLUTION
 from chronos_py.wire import AnswerAck, QuestionnaireAnswer, QuestionnairePrompt, decode, encode, keys
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for

@@ -10,7 +10,7 @@ import re
 import pytest
 
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
-from chronos_py.server.viewbuf import X_RESOLUTION, X_WIDTH
+from chronos_py.wire.viewbuf import X_RESOLUTION, X_WIDTH
 from chronos_py.wire import View
 
 from server_helpers import ScriptedClient, router_config, wait_for

@@ -1,4 +1,4 @@
-"""The coordinator's View payloads (``chronos_py.server.viewbuf``) are Views the model accepts,
+"""The View payloads of ``chronos_py.wire.viewbuf`` (what the coordinator sends) are Views the model accepts,
 with every x as the model would carry it rounded to 1e-5, whatever the slots, ids and heads."""
 
 import json
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from chronos_py.server.viewbuf import (HEAD_WIDTH, X_RESOLUTION, X_WIDTH, ViewBlock, ball_texts, fixed_x,
+from chronos_py.wire.viewbuf import (HEAD_WIDTH, X_RESOLUTION, X_WIDTH, ViewBlock, ball_texts, fixed_x,
                                        view_head, view_prefix, view_suffix)
 from chronos_py.wire import BallSlot, View, decode
 from chronos_py.wire.messages import MAX_PARTICIPANT_ID, TRIAL_STATES, X_LIMIT
