@@ -179,6 +179,8 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
     def pct_ms(a, q):
         return float(np.percentile(a, q)) / 1e6 if a.size else float("nan")
 
+    # per tick, processing minus its put loop: waking, taking the samples, re-writing views
+    before_puts = views[-len(puts):] - puts if puts.size else puts
     sec = {}
     if trace:
         for name in trace[0]:
@@ -188,9 +190,7 @@ def run_one(n: int, graph: str, seconds: float, policy: str, realtime: bool, per
             "proc_max_ms": pct_ms(proc, 100),
             "views_p50_ms": pct_ms(views, 50), "views_p99_ms": pct_ms(views, 99),
             "puts_p50_ms": pct_ms(puts, 50), "puts_p99_ms": pct_ms(puts, 99),
-            # per tick, processing minus its put loop: waking, taking the samples, re-writing views
-            "before_puts_p50_ms": pct_ms(views[-len(puts):] - puts if puts.size else puts, 50),
-            "before_puts_p99_ms": pct_ms(views[-len(puts):] - puts if puts.size else puts, 99),
+            "before_puts_p50_ms": pct_ms(before_puts, 50), "before_puts_p99_ms": pct_ms(before_puts, 99),
             "proc_p50_ms": pct_ms(proc, 50), "proc_p99_ms": pct_ms(proc, 99),
             "sections_mean_ms": sec, "load_avg_1min": os.getloadavg()[0],
             "accepted_rate": rate, "rejected": rejected,

@@ -41,12 +41,12 @@ import pydantic_core
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
-from chronos_py.wire.viewbuf import read_fixed_balls
 from chronos_py.wire import keys
 from chronos_py.wire.codec import MAX_PAYLOAD_BYTES, WireError, decode, encode, hand_payload, json_floats
 from chronos_py.wire.messages import (MAX_PARTICIPANT_ID, TRIAL_STATES, X_LIMIT, AnswerAck, ClockPing,
                                       ClockPong, ControlEvent, QuestionnaireAnswer,
                                       QuestionnairePrompt, View)
+from chronos_py.wire.viewbuf import read_fixed_balls
 
 log = logging.getLogger("chronos.synth")
 

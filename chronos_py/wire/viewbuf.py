@@ -1,6 +1,6 @@
 """The coordinator's View payloads, written with numpy into fixed-layout byte rows.
 
-    block = ViewBlock([3, 7], idx=np.array([[1, -1], [-1, 0]]), suffix=b'],"instruction":"move"}')
+    block = ViewBlock([3, 7], idx=np.array([[1, -1], [-1, 0]]), suffixes=[view_suffix("move")] * 2)
     block.set_head(view_head(tick=12, server_time_ns=t_ns, state="trial", trial_index=0))
     block.fill(fixed_x(np.array([0.5, -1.25, 2.0])))   # rows' x, the avatar's last (index -1)
     payload = block.payload(0)                          # participant 3's View, JSON bytes
@@ -29,6 +29,7 @@ X_RESOLUTION = 10.0 ** -X_DECIMALS
 assert X_LIMIT < 10, "fixed_x writes one integer digit"
 
 _DIGITS = np.frombuffer(b"0123456789", np.uint8)
+_SPACE, _MINUS = ord(" "), ord("-")
 _POW = 10 ** np.arange(X_DECIMALS - 1, -1, -1, dtype=np.int64)  # 10000 ... 1
 
 
@@ -49,6 +50,16 @@ def view_prefix(pid: int) -> bytes:
 
 def view_suffix(instruction: str = "move") -> bytes:
     return b'],"instruction":"%s"}' % instruction.encode()
+
+
+@lru_cache(maxsize=64)
+def _ball_layout(n: int) -> tuple[bytes, int, int]:
+    """The balls of a block of n slots as written, x fields blank, each followed by a comma (so
+    every ball is one row of the same stride), the column where each x starts, and the stride.
+    Slot numbers are right-aligned to the width of n."""
+    width = len(str(n))
+    balls = b"".join(b'{"slot":%*d,"x":%s},' % (width, k + 1, b" " * X_WIDTH) for k in range(n))
+    return balls, len(b'{"slot":%*d,"x":' % (width, 1)), len(balls) // n if n else 0
 
 
 def fixed_x(x: np.ndarray) -> np.ndarray:
@@ -95,22 +106,18 @@ class ViewBlock:
         self.m = m = self.idx.shape[1]
         if len({len(s) for s in suffixes}) > 1:
             raise ValueError("a block's suffixes must have one length")
-        width = len(str(m))
         prefixes = [view_prefix(v) for v in self.viewers]
-        self.prefix_width = pw = max(map(len, prefixes), default=0)
-        balls = b",".join(b'{"slot":%*d,"x":%s}' % (width, k + 1, b" " * X_WIDTH) for k in range(m))
-        rows = [p.ljust(pw) + b" " * HEAD_WIDTH + balls + s for p, s in zip(prefixes, suffixes)]
+        pw = max(map(len, prefixes), default=0)
+        balls, x_offset, stride = _ball_layout(m)
+        rows = [p.ljust(pw) + b" " * HEAD_WIDTH + balls[:-1] + s for p, s in zip(prefixes, suffixes)]
         self.length = n_bytes = len(rows[0]) if rows else 0
         self.buf = np.frombuffer(b"".join(rows), np.uint8).reshape(len(rows), n_bytes).copy()
         self._head = self.buf[:, pw:pw + HEAD_WIDTH]
-        self.row = {v: j for j, v in enumerate(self.viewers)}
         self._x = None
         if m and rows:
-            stride = len(b'{"slot":%*d,"x":%s},' % (width, 1, b" " * X_WIDTH))
-            first = pw + HEAD_WIDTH + len(b'{"slot":%*d,"x":' % (width, 1))
             # (viewers, m) uint64 over the x fields (unaligned: numpy copies byte-wise there)
-            self._x = np.ndarray((len(rows), m), dtype=np.uint64, buffer=self.buf, offset=first,
-                                 strides=(n_bytes, stride))
+            self._x = np.ndarray((len(rows), m), dtype=np.uint64, buffer=self.buf,
+                                 offset=pw + HEAD_WIDTH + x_offset, strides=(n_bytes, stride))
 
     def set_head(self, head: bytes) -> bool:
         """Write one tick's head into every row; False (nothing written) if it does not fit."""
@@ -130,14 +137,6 @@ class ViewBlock:
 
     def payload(self, j: int) -> bytes:
         return self.buf[j].tobytes()
-
-
-@lru_cache(maxsize=64)
-def _ball_template(n: int, width: int) -> tuple[bytes, int]:
-    """The balls of a block of n slots as written, x fields blank, with a trailing comma (so that
-    every ball is one row of the same stride), and the column where each x starts."""
-    balls = b",".join(b'{"slot":%*d,"x":%s}' % (width, k + 1, b" " * X_WIDTH) for k in range(n)) + b","
-    return balls, len(b'{"slot":%*d,"x":' % (width, 1))
 
 
 # an x text's bytes by class (digit, sign or space, point, anything else) for one bytes.translate
@@ -161,11 +160,11 @@ def read_fixed_balls(content: bytes) -> tuple[np.ndarray, np.ndarray] | None:
     width = content.find(b",", 8) - 8
     if width < 1:
         return None
-    stride = 23 + width
+    stride = len(b'{"slot":,"x":},') + width + X_WIDTH
     n, rest = divmod(len(content) + 1, stride)
     if rest or n < 1 or len(str(n)) != width:
         return None
-    tpl, xo = _ball_template(n, width)
+    tpl, xo, _stride = _ball_layout(n)
     got = np.frombuffer(content + b",", np.uint8).reshape(n, stride)
     xs = got[:, xo:xo + X_WIDTH]
     blank = got.copy()
@@ -179,5 +178,3 @@ def read_fixed_balls(content: bytes) -> tuple[np.ndarray, np.ndarray] | None:
     np.negative(x, out=x, where=xs[:, 0] == _MINUS)
     return np.arange(1, n + 1, dtype=np.int64), x
 
-
-_SPACE, _MINUS = ord(" "), ord("-")
