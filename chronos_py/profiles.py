@@ -3,7 +3,7 @@
     python -c "from chronos_py.profiles import load_profile; print(load_profile('alderisio2017_group1'))"
 
 A profile gives the group's size, interaction graph, coupling gain ``c`` and its normalization
-(DESIGN §1.7), the natural frequencies (fixed means from the literature, or a uniform draw per
+(docs/model.md §1), the natural frequencies (fixed means from the literature, or a uniform draw per
 simulation as in the paper's figures), the standard deviation of the per-step Gaussian jitter of
 omega_i(k) (rad/s; the paper does not give it, so it is a documented parameter), the initial
 phases, and optional per-human traits for synthetic humans (amplitudes of the two half-cycles,

@@ -1,4 +1,4 @@
-"""Estimating the coupling strength c of a group from recorded phases (DESIGN §1.14).
+"""Estimating the coupling strength c of a group from recorded phases (docs/model.md §10).
 
 The paper estimates c "following the methodology in calabrese2021spontaneous" without describing
 it. This module is a documented stand-in, not that method: a least-squares fit of the Kuramoto

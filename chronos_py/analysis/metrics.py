@@ -6,7 +6,7 @@
 
 The order parameters come from :mod:`chronos_py.core.order`: r_tot over every node of the trial's
 network (the avatar included), r_net over its humans. rho uses a window ``window_s`` (T_w, which
-the paper never gives, DESIGN §1.6); a trial shorter than T_w gets rho = NaN.
+the paper never gives, docs/model.md §2); a trial shorter than T_w gets rho = NaN.
 
 The paper's metric per condition (its "experiment results" figure): r_net when an avatar is added
 to the group (CA, NA), r_tot otherwise (P - where r_tot = r_net -, CA-RC, CA-RF, in which the

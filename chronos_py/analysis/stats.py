@@ -63,7 +63,8 @@ def wilcoxon_signed_rank(x: Sequence[float], y: Sequence[float] | None = None,
     ``alternative="greater"``: H1 says x tends to exceed y. The p-value is exact (enumeration of
     all 2^n sign assignments of the mid-ranks, so ties are handled exactly) for n <= EXACT_MAX_N
     non-zero differences: with n = 5 all positive it is 1/32 = 0.03125, the smallest one-sided
-    p-value five paired trials can give (DESIGN §1.13). With no non-zero difference, p = 1.
+    p-value five paired trials can give, the value the paper reports. With no non-zero difference,
+    p = 1.
     """
     d = np.asarray(x, dtype=float)
     if y is not None:

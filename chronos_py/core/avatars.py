@@ -67,7 +67,7 @@ class FixedFrequencyController:
 
 @dataclass
 class NaiveController:
-    """The naive avatar (DESIGN §1.5): omega_a(k) = a omega_a(k-1) + (1 - a) mean_j dtheta_j/dt.
+    """The naive avatar (docs/model.md §4): omega_a(k) = a omega_a(k-1) + (1 - a) mean_j dtheta_j/dt.
 
     ``memory`` is a; when None it is ``max(0, 1 - pole_rate * dt)`` (0.25 at the original's
     25 ms step with pole_rate = 30 /s). The velocity is a finite difference of the observed phases.

@@ -1,11 +1,11 @@
 """Kuramoto network, forward Euler, batched over B simulations.
 
-Model (paper eq. (1) with the spurious ``theta_i +`` dropped, DESIGN §1.1)::
+Model (paper eq. (1) with the spurious ``theta_i +`` dropped, docs/model.md §1)::
 
     dtheta_i/dt = omega_i + sum_j K_ij sin(theta_j - theta_i)
 
 with ``K = gain * A`` (``A[i, j] = 1``: j influences i). The gain follows one of three
-normalizations (DESIGN §1.7): ``none`` (c on every edge, eq. (1)), ``group_size`` (c / N on
+normalizations (docs/model.md §1): ``none`` (c on every edge, eq. (1)), ``group_size`` (c / N on
 every edge, N the number of humans, as the authors' literature simulations), ``degree``
 (c / in-degree of i, as the deployed avatar).
 

@@ -8,7 +8,7 @@ own view of the humans has) from the humans' response to a small phase dither it
 
 Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``):
 
-* ``omega_hat``: the naive avatar's frequency estimate (DESIGN §1.5: a first-order filter of the
+* ``omega_hat``: the naive avatar's frequency estimate (docs/model.md §4: a first-order filter of the
   observed humans' mean phase velocity);
 * ``x = arg q_a``, ``q_a = mean_j e^{i(theta_a - theta_j)}``: the avatar's phase relative to the
   observed humans (rad); ``omega_a = omega_hat + gain * wrap(delta - x)``, with
@@ -85,7 +85,7 @@ class LeadParams:
     lead0: float = 0.0             # rad: the lead before the first estimate
     lead_min: float = 0.0          # rad
     lead_max: float = 1.6          # rad
-    naive_pole_rate: float = 30.0  # 1/s: the naive frequency filter (DESIGN §1.5)
+    naive_pole_rate: float = 30.0  # 1/s: the naive frequency filter (docs/model.md §4)
     hold_implausible: float = 0.0  # 1: a response phase that is no lag (w_d L outside [0, pi)) keeps
     #                                the previous L; 0: it reads as L = 0 (the first policies' law)
     sync_gate: float = 0.0         # 1: gain and lead scaled by the synchrony gate g (kind ca_lead_sync_v1)

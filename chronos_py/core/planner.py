@@ -66,7 +66,7 @@ class PlanParams:
     margin: float = 0.003        # predicted <r_net> a new choice must add to the current one
     ridge: float = 1e-3          # Tikhonov term of the least squares (per unit of the Gram matrix)
     chunk_steps: int = 25        # model steps (or one lag of the fit) per control step
-    naive_pole_rate: float = 30.0  # 1/s: the naive avatar's frequency filter (DESIGN §1.5)
+    naive_pole_rate: float = 30.0  # 1/s: the naive avatar's frequency filter (docs/model.md §4)
     # rad^2/s: cap on the model's phase diffusion noise_std^2 * sample_s (None: no cap). On the
     # server the residual is mostly Algorithm 1's estimation error, not the humans' own jitter.
     max_diffusion: float | None = None

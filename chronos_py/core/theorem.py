@@ -1,4 +1,5 @@
-"""Theorem 1 of the paper (n = 3: two humans, one avatar, complete graph), corrected (DESIGN §1.3).
+"""Theorem 1 of the paper (n = 3: two humans, one avatar, complete graph), with the paper's errata
+corrected (docs/model.md §6).
 
 chi = 2 acos((-1 + sqrt 33) / 8), nu = sin chi + sin(chi / 2). If |(w1 - w2) / (2c)| < nu and
 w_a = (w1 + w2) / 2, the configuration theta_12 in (-chi, chi), theta_1a = theta_12 / 2 is

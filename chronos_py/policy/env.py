@@ -24,7 +24,7 @@ edges, are not observed and do not count in the order parameters. The avatar is 
 
 Every randomized quantity is a ``(low, high)`` range drawn uniformly per episode (and per human
 where it says so); a range with ``low == high`` is a fixed value. Defaults are the paper's training
-set-up (DESIGN §1): dt = 0.01 s, c = 1.25 (eq. (1), no normalization), 2 humans + avatar, complete
+set-up (docs/model.md §7): dt = 0.01 s, c = 1.25 (eq. (1), no normalization), 2 humans + avatar, complete
 graph, 5 s episodes, omega_i ~ U[3.4, 4.6], theta_i(0) ~ U[pi/4, 3pi/4], reward r_tot^2, 11
 actions, omega_a in [-15, 15]. Choices the paper does not state: omega_a(0) = 0 (as the original
 code), theta_a(0) drawn like the humans', the avatar sees and is seen by everybody (bidirectional).

@@ -32,7 +32,7 @@ from chronos_py.core.avatars import CAController, NaiveController, mlp_q_functio
 DT = 0.01  # s, the paper's step
 DEFAULT_POLICY = "ca_dqn_paper.pt"
 REFERENCE_ENV = "CHRONOS_REFERENCE_JSON"
-DEFAULT_WINDOW_S = 5.0  # T_w of the group synchronization index (DESIGN §1.6: >= 5 s)
+DEFAULT_WINDOW_S = 5.0  # T_w of the group synchronization index (docs/model.md §2: the paper gives none)
 
 
 # ---- avatars ---------------------------------------------------------------------------------
@@ -96,7 +96,7 @@ class MultiController:
 
 
 def naive_avatar() -> Avatar:
-    return Avatar("naive", lambda: NaiveController(), "DESIGN §1.5: a = max(0, 1 - 30 dt)", "naive")
+    return Avatar("naive", lambda: NaiveController(), "a = max(0, 1 - 30 dt), as the original Chronos", "naive")
 
 
 def reference_avatar(path: str | Path) -> Avatar:

@@ -7,7 +7,7 @@ theta(0) = pi/2, T = 100 s. For d_a = 1..7, every arrangement of the avatar's d_
 (C(7, d_a) sets of humans it is bidirectionally connected to), 5 simulations each, for the CA and
 the naive avatar; all 127 x 5 x 2 simulations in one batch (one coupling matrix and observation
 mask per row). One-tailed Welch t-tests of "CA > naive" per d_a; Delta lambda_2 = lambda_2(with
-avatar) - lambda_2(without) (DESIGN §1.9: the caption's superscripts are swapped).
+avatar) - lambda_2(without) (the caption's superscripts are swapped, docs/model.md §2).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""``chronos-sim evaluate-policy``: a CA policy on the three literature groups (DESIGN §3).
+"""``chronos-sim evaluate-policy``: a CA policy on the three literature groups (docs/model.md §8).
 
     chronos-sim evaluate-policy ca_dqn.pt --json
 
@@ -11,7 +11,7 @@ sigma = ``--jitter-std`` (default 0.3 rad/s, the value of issue 10; the paper do
 Repetition r of every condition sees the same noise (common random numbers).
 
 Conditions, all in ONE batched simulation per group (the policy is evaluated once per step on
-its whole slice of the batch): no avatar, the policy, the naive avatar (DESIGN §1.5, memory
+its whole slice of the batch): no avatar, the policy, the naive avatar (docs/model.md §4, memory
 1 - 30 dt), a sweep of fixed frequencies (the best one, chosen afterwards on mean <r_net>, is
 reported), and optionally the authors' weights (``--reference-json``, a yardstick, never shipped).
 Optionally every human perceives the others and the avatar ``--delay`` seconds late.

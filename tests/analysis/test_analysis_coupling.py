@@ -1,4 +1,4 @@
-"""Coupling estimation recovers a known c from simulated groups (DESIGN §1.14)."""
+"""Coupling estimation recovers a known c from simulated groups (docs/model.md §10)."""
 
 import numpy as np
 import pytest
