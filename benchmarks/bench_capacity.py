@@ -205,7 +205,7 @@ def main(argv=None) -> int:
     ap.add_argument("--policy", default=None)
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO tick thread")
     ap.add_argument("--post-view-pause-ms", type=float, default=1.0,
-                    help="the tick thread's sleep after its last view (0: none, the behaviour before 2026-12-13)")
+                    help="the tick thread's sleep after its last view (0: none)")
     ap.add_argument("--per-process", type=int, default=50, help="synthetic humans per load process")
     ap.add_argument("--keep-going", action="store_true", help="do not stop a graph at its first failure")
     ap.add_argument("--load", choices=("synth", "raw"), default="synth",

@@ -18,13 +18,13 @@ processing = tick start -> the tick's last view handed to Zenoh (an upper bound 
 view 2). Server receipt = the embedded router's reception timestamp (Zenoh stamps each message
 it routes, in Rust, on reception): from there on the sample is on the server, and the time it
 takes the ingest thread to pick it up (reported as the hand-off) is part of its wait for the
-tick. The transport measured with the ingest thread's receipt time (the definition before
-2026-12-13) is printed too, and so are the two legs: inbound (publish -> router stamp) and
+tick. The transport measured with the ingest thread's receipt time (an older definition, kept for
+comparison) is printed too, and so are the two legs: inbound (publish -> router stamp) and
 outbound (view 2's router stamp -> participant 2's receipt; the router stamps the server's own
 puts too). Raw Zenoh is measured twice per period: half a period after the hand sample (a quiet
 moment), and one period after the previous view's arrival, i.e. while this tick's views are
 being delivered (the conditions of the view's leg). ``--post-view-pause-ms`` sets the tick
-thread's sleep after its views (0: none, as before 2026-12-13).
+thread's sleep after its views (0: none).
 """
 
 from __future__ import annotations
@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--realtime", action="store_true", help="SCHED_FIFO tick thread")
     ap.add_argument("--post-view-pause-ms", type=float, default=1.0,
-                    help="the tick thread's sleep after its last view (0: none, the behaviour before 2026-12-13)")
+                    help="the tick thread's sleep after its last view (0: none)")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--align-lead-ms", type=float, default=None,
                     help="participant 1 phase-locks its publishing to this many ms before the tick")

@@ -1,4 +1,4 @@
-"""Human perception model: visuomotor reaction delay and limited attention (issue 10).
+"""Human perception model: visuomotor reaction delay and limited attention.
 
 A human perceives the others' phases ``delay`` seconds late (per human; optionally jittered from
 step to step) and may attend to only a subset of the balls at a time. These objects are used by

@@ -46,7 +46,7 @@ def coupling_matrix(A: np.ndarray, c: float, normalization: Normalization = "non
     raise ValueError(f"unknown coupling normalization {normalization!r} (none, group_size, degree)")
 
 
-# numpy evaluates float32 sin/cos with SIMD, ~25x faster than float64 here; their error (~1e-7)
+# numpy evaluates float32 sin/cos with SIMD, float64 without (docs/performance.md); their error (~1e-7)
 # is far below the model's frequency noise. Phases themselves stay float64.
 TRIG_DTYPE = np.float32
 

@@ -1,6 +1,6 @@
 """A delay-compensating avatar: it measures how late the humans react to it and leads them by that.
 
-Why (issue 10): humans see the avatar (and each other) tau seconds late, so an avatar exactly in
+Why: humans see the avatar (and each other) tau seconds late, so an avatar exactly in
 phase with the group is perceived about Omega * tau behind it and drags the group instead of
 pulling it together. An avatar that *leads* the group by delta ~ Omega * tau is perceived in phase.
 The avatar is not told tau: it measures the loop lag L (perception + reaction + whatever lag its
@@ -36,7 +36,7 @@ Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``
   ``omega_a = omega_hat + g * gain * wrap(delta - x)`` with the lead target scaled by g as well.
   A group that is already synchronized (r_bar >= sync_low + sync_width) gets exactly the naive
   avatar; why: a strongly coupled group holds itself together, and there both the lead and the
-  phase tracking were measured to cost (Calabrese 2022, docs/policies.md), while a poorly
+  phase tracking lower its synchrony (the Calabrese 2022 group, docs/policies.md), while a poorly
   synchronized group (r_bar <= sync_low) gets the full lead.
 
 With dither = 0 the lead stays at ``lead0`` (no estimate); with gain = 0 (or g = 0) the law is

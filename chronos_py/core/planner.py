@@ -1,7 +1,7 @@
 """A model-predictive avatar: it fits a delayed Kuramoto model of the humans it watches, simulates
 that model forward under candidate leads, and leads the group by the one predicted best.
 
-Why (issue 10): how much an avatar should lead a group whose members react tau s late depends on
+Why: how much an avatar should lead a group whose members react tau s late depends on
 the group - on its frequencies, its coupling and its delay (group 1 of Alderisio 2017 wants
 ~1.2 rad at tau = 0.2 s; Calabrese 2022, strongly coupled, wants none). A fixed law fitted to a
 training distribution (``chronos_py.core.lead``) gets the typical group right and the unusual
@@ -73,8 +73,8 @@ class PlanParams:
     instrument_lag_s: float = 0.0  # s: > 0 fits by instrumental variables this far back (estimated phases)
     shared_gain: bool = False      # the humans pull towards the avatar as towards any ball (a = c)
     # larger groups are not modelled (the avatar stays naive): the fit's cost grows as n^2 per
-    # sample (a chunk of a 7-person plan already takes ~5 ms of a 25 ms tick), and the planner was
-    # validated on groups of 5 and 7
+    # sample (a 7-person plan's chunk is already a large part of a 25 ms tick, docs/performance.md),
+    # and the planner was validated on groups of 5 and 7
     max_humans: int = 8
     seed: int = 0
 

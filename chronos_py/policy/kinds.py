@@ -8,13 +8,13 @@ in that order; the avatar applies ``omega_a <- clip(omega_a + ACTIONS[argmax Q],
 omega_a (rad/s, the frequency *before* this step's update)], raw (no scaling), with
 q_a = mean over the avatar's observed human neighbours j of e^{i(theta_a - theta_j)}.
 
-``ca_dqn_hist_v1`` (delay-robust, issue 10): input (B, 3 * H) = the ``ca_dqn_v1`` state of the
+``ca_dqn_hist_v1`` (delay-robust): input (B, 3 * H) = the ``ca_dqn_v1`` state of the
 current step followed by the states of the H - 1 previous *decision points*, spaced
 ``history_stride`` steps apart (oldest last): [xi(k), xi(k - s), ..., xi(k - (H-1) s)]. Before enough
 steps have passed the missing entries repeat the oldest available state. ``H`` and ``s`` are in
 the metadata (``input_contract.history_length``, ``input_contract.history_stride``).
 
-``ca_lead_v1`` (delay-compensating, issue 10; :mod:`chronos_py.core.lead`): input (B, 4) =
+``ca_lead_v1`` (delay-compensating; :mod:`chronos_py.core.lead`): input (B, 4) =
 [arg q_a (rad), 1 - |q_a|, omega_hat (rad/s, the naive avatar's estimate of the observed humans'
 frequency), delta (rad, the lead the avatar wants on the group, dither included)]; output (B, 1) =
 omega_a (rad/s, before the omega bounds). The lead follows the loop lag the avatar measures from
@@ -22,13 +22,13 @@ the humans' response to a small phase dither, with the parameters in the metadat
 (:class:`chronos_py.core.lead.LeadParams`); the module holds the tracking law
 omega_a = omega_hat + gain * wrap(delta - arg q_a) with the same ``gain``. No ``actions``.
 
-``ca_lead_sync_v1`` (delay-compensating with a synchrony gate, issue 10): input (B, 5) = the
+``ca_lead_sync_v1`` (delay-compensating with a synchrony gate): input (B, 5) = the
 ``ca_lead_v1`` input followed by g (in [0, 1], the synchrony gate: 1 in a poorly synchronized group,
 0 in one whose observed humans' averaged order parameter is above ``sync_low + sync_width``);
 output (B, 1) = omega_a = omega_hat + g * gain * wrap(delta - arg q_a). ``lead_params.sync_gate``
 is 1 (and 0 for ``ca_lead_v1``); with g = 0 the avatar is exactly the naive avatar.
 
-``ca_plan_v1`` (model-predictive, issue 10; :mod:`chronos_py.core.planner`): the input and module
+``ca_plan_v1`` (model-predictive; :mod:`chronos_py.core.planner`): the input and module
 of ``ca_lead_sync_v1`` - (B, 5) [arg q_a, 1 - |q_a|, omega_hat, delta, g] -> omega_a = omega_hat
 + g * gain * wrap(delta - arg q_a) - where delta is the lead a plan chose (0 while naive) and g is
 1 while a lead is chosen, 0 (the naive avatar) otherwise. The plans come from a delayed Kuramoto

@@ -115,8 +115,8 @@ def reference_avatar(path: str | Path) -> Avatar:
 
 
 def _torch_mlp(layers):
-    """The ReLU MLP in float32 torch on one thread (numpy's threaded BLAS is ~10x slower on a
-    loaded 2-core machine for (B, 128) layers); falls back to the numpy MLP without torch."""
+    """The ReLU MLP in float32 torch on one thread (numpy's threaded BLAS is much slower for
+    (B, 128) layers on a busy machine); falls back to the numpy MLP without torch."""
     try:
         import torch
     except ImportError:
@@ -142,8 +142,8 @@ def policy_avatar(name: str | Path) -> Avatar:
 
     from chronos_py.policy.runtime import load_policy  # torch only when a policy is used
 
-    # On a shared 2-core machine torch's intra-op thread pool makes each small forward pass
-    # 0.1-10 ms instead of ~20 us: the studies run one thread (batched numpy does the rest).
+    # torch's intra-op thread pool makes a small forward pass many times slower on a busy
+    # machine (threads wait for each other): the studies run one thread (batched numpy does the rest).
     torch.set_num_threads(1)
     pol = load_policy(name)
     label = Path(pol.path).stem

@@ -1,4 +1,4 @@
-"""``chronos-sim delay``: the literature groups when humans react late (issue 10).
+"""``chronos-sim delay``: the literature groups when humans react late.
 
     chronos-sim delay --quick --out results/delay
 
@@ -28,8 +28,9 @@ from .runner import (EstimatedObservationSpec, best_fixed, ca_conditions, fixed_
                      run_group_delays)
 
 NAME = "delay"
-# Issue 10's numbers (authors' CA, group 1, sigma = 0.3, T = 300 s): a yardstick.
-ISSUE_GROUP1 = {0.0: {"paper CA pct": 66.0},
+# Reference values for group 1 (the authors' CA, no avatar, the naive avatar, the best fixed
+# frequency; sigma = 0.3, T = 300 s): a yardstick, not a number of the paper.
+REFERENCE_GROUP1 = {0.0: {"paper CA pct": 66.0},
                 0.2: {"paper CA": 0.458, "none": 0.431, "naive": 0.623, "best fixed": 0.732,
                       "best fixed omega": 5.0}}
 BAR_TAU, BAR_R_NET = 0.2, 0.70
@@ -44,7 +45,7 @@ def sizes(quick: bool) -> dict:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(NAME, help="issue 10: literature groups x reaction delay tau, every avatar")
+    p = sub.add_parser(NAME, help="literature groups x reaction delay tau, every avatar")
     common.add_common_arguments(p)
     p.add_argument("--jitter-std", type=float, default=None, help="per-step frequency std (rad/s)")
     p.add_argument("--observation", choices=("true", "estimated"), default="true",
@@ -106,9 +107,9 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
     common.write_json(out / "delay.json", {"settings": settings,
                                             "avatars": {a.label: a.source for a in avatars},
                                             "results": {g: {str(t): v for t, v in r.items()} for g, r in results.items()},
-                                            "issue10_group1": ISSUE_GROUP1})
+                                            "reference_group1": REFERENCE_GROUP1})
     _figure(out, results, labels)
-    md = ["# Reaction delay (issue 10)", "", common.settings_block(settings),
+    md = ["# Reaction delay", "", common.settings_block(settings),
           "- avatars: " + "; ".join(f"{a.label} = {a.source}" for a in avatars), ""]
     for g, r in results.items():
         md += [f"## {g}", "", "⟨r_net⟩ (mean ± std over repetitions; % over no avatar):", ""]
@@ -121,16 +122,16 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
                 for lab in labels] + [f"{res['best fixed']['mean']:.3f} ({res['best fixed']['omega']:.1f})"])
         md += [md_table(hdr, body), ""]
     g1 = results.get("alderisio2017_group1", {})
-    # the issue's "paper CA" is the authors' network; our paper-faithful retraining stands in
+    # the reference's "paper CA" is the authors' network; our paper-faithful retraining stands in
     paper = next((lab for lab in ("authors' weights", "ca_dqn_paper") if lab in labels), None)
     if g1:
-        md += ["## Against issue 10's numbers (group 1)", ""]
+        md += ["## Against the reference values (group 1)", ""]
         body = []
         if 0.0 in g1 and paper:
             ours = pct(g1[0.0][paper]["mean"], g1[0.0]["none"]["mean"])
             body.append(["τ = 0: paper CA % over none", "+66 %", f"{paper}: {fmt_pct(ours)}", "—"])
         if 0.2 in g1:
-            y = ISSUE_GROUP1[0.2]
+            y = REFERENCE_GROUP1[0.2]
             r2 = g1[0.2]
             rows_ = [("none", "none")] + ([(paper, "paper CA")] if paper else []) + [
                 ("naive", "naive"), ("best fixed", "best fixed")]
@@ -139,8 +140,8 @@ def run_study(out, avatars, quick=False, seed=20240613, jitter_std=None, progres
                              f"{r2[lab]['mean'] - y[key]:+.3f}"])
             body.append(["τ = 0.2: best fixed ω", f"{y['best fixed omega']:.1f}",
                          f"{r2['best fixed']['omega']:.1f}", "—"])
-        md += [md_table(["quantity", "issue 10", "ours", "difference"], body), ""]
-    md += ["## The bar (issue 10): CA ≥ naive at every τ and group; ≥ 0.70 at τ = 0.2 in group 1", ""]
+        md += [md_table(["quantity", "reference", "ours", "difference"], body), ""]
+    md += ["## The target: CA ≥ naive at every τ and group; ≥ 0.70 at τ = 0.2 in group 1", ""]
     body = []
     for lab in labels[:-1]:
         ok_naive = all(r[t][lab]["mean"] >= r[t]["naive"]["mean"] for r in results.values() for t in r)

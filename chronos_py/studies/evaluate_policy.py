@@ -2,12 +2,12 @@
 
     chronos-sim evaluate-policy ca_dqn.pt --json
 
-Set-up (issue 3): ring of the group's humans, every oscillator starts at theta = pi/2, T = 300 s,
+Set-up: ring of the group's humans, every oscillator starts at theta = pi/2, T = 300 s,
 dt = 0.01 s, the avatar connected to all (it sees and is seen by everybody), every edge - the
 avatar's included - carrying the group's per-edge gain (1.25/7, 4.40/7, 1.6 rad/s); avatar
 theta_a(0) = pi/2, omega_a(0) = 0, omega_a clamped to the policy's bounds ([-15, 15]). Natural
 frequencies are drawn afresh every step, omega_i(k) ~ N(mean_i, sigma^2) with the per-step jitter
-sigma = ``--jitter-std`` (default 0.3 rad/s, the value of issue 10; the paper does not give it).
+sigma = ``--jitter-std`` (default 0.3 rad/s; the paper does not give it, docs/model.md §1).
 Repetition r of every condition sees the same noise (common random numbers).
 
 Conditions, all in ONE batched simulation per group (the policy is evaluated once per step on
@@ -50,7 +50,7 @@ class LiteratureGroup:
     edge_gain: float          # per-edge coupling (rad/s)
     paper_increase_r_net: float  # Table 1, %
     paper_increase_r_tot: float
-    paper_ca_r_net: float     # the paper's CA, naive and best fixed <r_net> quoted by issue 3
+    paper_ca_r_net: float     # reference <r_net> of the authors' CA, naive and best fixed
     paper_naive_r_net: float
     paper_best_fixed_r_net: float
 

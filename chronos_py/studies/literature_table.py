@@ -28,9 +28,9 @@ PAPER_TABLE1 = {
     "alderisio2017_group2": {"r_net": 57.5, "r_tot": 58.0, "rho_net": 19.6, "rho_tot": 19.6},
     "calabrese2022": {"r_net": 17.8, "r_tot": 20.0, "rho_net": 10.4, "rho_tot": 10.4},
 }
-# <r_net> reported in the CA issue for the authors' CA, the naive avatar and the best fixed
-# frequency in these groups (sigma = 0.3, T = 300 s): a yardstick, not a number of the paper.
-ISSUE_R_NET = {
+# Reference <r_net> of the authors' CA, the naive avatar and the best fixed frequency in these
+# groups (sigma = 0.3, T = 300 s): a yardstick, not a number of the paper.
+REFERENCE_R_NET = {
     "alderisio2017_group1": {"paper CA": 0.763, "naive": 0.773, "best fixed": 0.780},
     "alderisio2017_group2": {"paper CA": 0.950, "naive": 0.950, "best fixed": 0.950},
     "calabrese2022": {"paper CA": 0.833, "naive": 0.854, "best fixed": 0.862},
@@ -132,7 +132,7 @@ def run_study(out, avatars, quick=False, seed=20240613, window_s=common.DEFAULT_
                 "avatars": {a.label: a.source for a in avatars}}
     common.write_json(out / "table1.json", {"settings": settings, "groups": results,
                                              "paper_table1": PAPER_TABLE1,
-                                             "issue_r_net": ISSUE_R_NET})
+                                             "reference_r_net": REFERENCE_R_NET})
     _figure(out, results, [a.label for a in avatars])
     md = _summary(results, [a.label for a in avatars], settings)
     (out / "summary.md").write_text(md)
@@ -172,11 +172,11 @@ def _summary(results, ca_labels, settings) -> str:
                            [[f"{tw:g}", s["none"]["rho_net"], s[primary]["rho_net"], fmt_pct(s[primary]["pct_rho_net"]),
                              fmt_pct(s[primary]["pct_rho_tot"]), fmt_pct(s["naive"]["pct_rho_net"]),
                              fmt_pct(s["best fixed"]["pct_rho_net"])] for tw, s in sens.items()]), ""]
-        y = ISSUE_R_NET[g]
+        y = REFERENCE_R_NET[g]
         hdr2 = ["⟨r_net⟩", "none"] + ca_labels + ["naive", "best fixed"]
         lines += [md_table(hdr2, [["ours"] + [base["r_net"]] + [c[lab]["r_net"] for lab in ca_labels]
                                   + [c["naive"]["r_net"], c["best fixed"]["r_net"]],
-                                  ["issue 3 (paper's CA, naive, best fixed)", None, y["paper CA"]] + [None] * (len(ca_labels) - 1)
+                                  ["reference (paper's CA, naive, best fixed)", None, y["paper CA"]] + [None] * (len(ca_labels) - 1)
                                   + [y["naive"], y["best fixed"]]]), ""]
     return "\n".join(lines) + "\n"
 

@@ -1,6 +1,6 @@
 """chronos-sim netdelay --delays 0.2 --out results/netdelay --policy auto
 
-Networked proof of issue 10: real headless sessions (``chronos-server --protocol delay_proof.yaml
+Networked proof of the delay-compensating avatar: real headless sessions (``chronos-server --protocol delay_proof.yaml
 --synthetic 5``, embedded Zenoh router on loopback, MCAP recording) in which the synthetic humans
 (``chronos-synth``, profile ``synthetic_delayed.yaml``) perceive the balls with a reaction delay
 τ; one session per τ of ``--delays``. Each session runs the protocol's conditions P (no avatar),
@@ -16,7 +16,7 @@ Wilcoxon-Mann-Whitney rank-sum test (``scipy.stats.mannwhitneyu(method="exact")`
 normality, exact for 10 vs 10 without ties); Welch's one-sided t-test is reported beside it. The
 signed-rank test of :mod:`chronos_py.analysis.stats` (which ``chronos-analyze`` applies to the
 paper's paired design) is not used because there is no pairing. Hypotheses: CA > P, CA > NA
-(the issue's bar is CA ≥ NA), NA > CA (evidence the CA is worse), NA > P.
+(the target is CA ≥ NA), NA > CA (evidence the CA is worse), NA > P.
 
 Outputs in ``--out``: ``summary.md``, ``summary.json`` (every per-trial value, the tests, the
 policy's name/kind/SHA-256, the wall time), and per τ the derived protocol/profile and the
@@ -412,7 +412,7 @@ def _delays(s: str) -> list[float]:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser(NAME, help="issue 10: headless networked sessions, synthetic humans with a "
+    p = sub.add_parser(NAME, help="headless networked sessions, synthetic humans with a "
                                   "reaction delay, CA vs naive vs none, rank-sum tests")
     p.add_argument("--out", required=True, help="output folder (summary.md, summary.json, recordings)")
     p.add_argument("--delays", default="0.2", help="reaction delays tau (s), comma-separated; one "

@@ -148,9 +148,9 @@ class ParticipantLink:
         decls.append(z.declare_subscriber(keys.ack(s, pid), self._cb(AnswerAck, self._on_ack)))
         decls.append(z.declare_subscriber(keys.status(s, pid), self._cb(Admission, self._on_admission)))
         decls.append(z.declare_subscriber(keys.clock_ping(s, pid), self._cb(ClockPing, self._on_ping)))
-        # BLOCK, not DROP: with DROP a busy machine loses samples in the local transmission queue
-        # (measured ~5 % with 10 synthetic humans on a loaded 2-core box); 40 small messages a second
-        # never block for long, and the publisher catches up on a late deadline.
+        # BLOCK, not DROP: with DROP a busy machine loses samples in the local transmission
+        # queue; 40 small messages a second never block for long, and the publisher catches up on
+        # a late deadline.
         hand_pub = z.declare_publisher(keys.hand(s, pid), express=True,
                                        congestion_control=zenoh.CongestionControl.BLOCK,
                                        priority=zenoh.Priority.INTERACTIVE_HIGH)
