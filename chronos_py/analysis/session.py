@@ -358,7 +358,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
         if state == "trial" and ti is not None:
             trial_ticks.setdefault(int(ti), []).append(k)
     for ti in sorted(trial_ticks):
-        ks = np.array(trial_ticks[ti])
+        tick_rows = np.array(trial_ticks[ti])
         cfg = configs.get(ti)
         if cfg is None:
             notes.append(f"trial {ti}: no /trial_config record; skipped")
@@ -368,49 +368,50 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
         except ValueError as exc:
             notes.append(str(exc) + "; skipped")
             continue
-        hc = [col[p] for p in humans if p in col]
-        if len(hc) != len(humans):
+        human_cols = [col[p] for p in humans if p in col]
+        if len(human_cols) != len(humans):
             notes.append(f"trial {ti}: participants {humans} not all in the phase records; skipped")
             continue
         n = len(humans) + int(avatar != "none")
-        T = len(ks)
+        T = len(tick_rows)
         theta = np.empty((T, n))
-        xx = np.empty((T, n))
-        xr = np.empty((T, n))
-        ta = np.empty((T, n))
-        fr = np.ones((T, n), dtype=bool)
-        lv = np.ones((T, n), dtype=bool)
-        lv[:, :len(hc)] = live_all[np.ix_(ks, hc)] if hands else True
-        theta[:, :len(hc)] = th_rec[np.ix_(ks, hc)]
-        xx[:, :len(hc)] = x_rec[np.ix_(ks, hc)]
-        xr[:, :len(hc)] = x_raw[np.ix_(ks, hc)]
-        ta[:, :len(hc)] = theta_alg1[np.ix_(ks, hc)]
-        fr[:, :len(hc)] = fresh[np.ix_(ks, hc)]
+        x_trial = np.empty((T, n))
+        x_raw_trial = np.empty((T, n))
+        theta_alg1_trial = np.empty((T, n))
+        fresh_trial = np.ones((T, n), dtype=bool)
+        live_trial = np.ones((T, n), dtype=bool)
+        live_trial[:, :len(human_cols)] = live_all[np.ix_(tick_rows, human_cols)] if hands else True
+        theta[:, :len(human_cols)] = th_rec[np.ix_(tick_rows, human_cols)]
+        x_trial[:, :len(human_cols)] = x_rec[np.ix_(tick_rows, human_cols)]
+        x_raw_trial[:, :len(human_cols)] = x_raw[np.ix_(tick_rows, human_cols)]
+        theta_alg1_trial[:, :len(human_cols)] = theta_alg1[np.ix_(tick_rows, human_cols)]
+        fresh_trial[:, :len(human_cols)] = fresh[np.ix_(tick_rows, human_cols)]
         omega_a = None
         if avatar != "none":
-            av = [avatar_by_tick.get(int(ticks[k])) for k in ks]
-            missing = sum(a is None for a in av)
+            avatar_recs = [avatar_by_tick.get(int(ticks[k])) for k in tick_rows]
+            missing = sum(a is None for a in avatar_recs)
             if missing:
                 notes.append(f"trial {ti}: {missing} ticks without an /avatar record (held)")
-            av = _fill_forward(av)
-            theta[:, -1] = [_num(a.get("theta")) if a else np.nan for a in av]
-            xx[:, -1] = [_num(a.get("x")) if a else np.nan for a in av]
-            xr[:, -1] = xx[:, -1]
-            ta[:, -1] = theta[:, -1]
-            omega_a = np.array([_num(a.get("omega")) if a else np.nan for a in av])
-        rth = th_rec[ks, col[replaced]] if replaced is not None and replaced in col else None
+            avatar_recs = _fill_forward(avatar_recs)
+            theta[:, -1] = [_num(a.get("theta")) if a else np.nan for a in avatar_recs]
+            x_trial[:, -1] = [_num(a.get("x")) if a else np.nan for a in avatar_recs]
+            x_raw_trial[:, -1] = x_trial[:, -1]
+            theta_alg1_trial[:, -1] = theta[:, -1]
+            omega_a = np.array([_num(a.get("omega")) if a else np.nan for a in avatar_recs])
+        replaced_theta = (th_rec[tick_rows, col[replaced]]
+                          if replaced is not None and replaced in col else None)
         trials.append(TrialData(
             index=ti, condition=cfg.get("condition"), humans=humans, replaced=replaced,
             avatar=avatar, adjacency=A, avatar_coupling=cfg.get("coupling"),
-            policy=cfg.get("policy"), tick=ticks[ks], time_ns=times[ks], theta=theta, x=xx,
-            x_raw=xr, theta_alg1=ta, fresh=fr, live=lv,
-            online_r_net=np.array([_num(phases[k].get("r_net")) for k in ks]),
-            online_r_tot=np.array([_num(phases[k].get("r_tot")) for k in ks]),
-            omega_a=omega_a, dt=dt, replaced_theta=rth, config=cfg,
+            policy=cfg.get("policy"), tick=ticks[tick_rows], time_ns=times[tick_rows], theta=theta, x=x_trial,
+            x_raw=x_raw_trial, theta_alg1=theta_alg1_trial, fresh=fresh_trial, live=live_trial,
+            online_r_net=np.array([_num(phases[k].get("r_net")) for k in tick_rows]),
+            online_r_tot=np.array([_num(phases[k].get("r_tot")) for k in tick_rows]),
+            omega_a=omega_a, dt=dt, replaced_theta=replaced_theta, config=cfg,
             complete=(ti in stopped) or not has_runner, source=str(path)))
         if not trials[-1].complete:
             notes.append(f"trial {ti} ({cfg.get('condition')}) was not finished in {Path(path).name} "
-                         f"({len(ks)} ticks): left out of the statistics")
+                         f"({len(tick_rows)} ticks): left out of the statistics")
 
     cond_of = {tr.index: tr.condition for tr in trials}
     for ti, cfg in configs.items():

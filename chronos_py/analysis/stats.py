@@ -188,7 +188,7 @@ class AnovaResult:
 
 def one_way_anova(*groups: Sequence[float], m_tests: int = 1) -> AnovaResult:
     """F test of equal means across ``groups`` (each a 1-D sample), Bonferroni-corrected for m tests."""
-    from scipy.special import betainc  # (scipy.stats costs ~2 s to import; this ~0.4 s)
+    from scipy.special import betainc  # scipy.stats is far slower to import
 
     gs = [np.asarray(g, dtype=float) for g in groups]
     if len(gs) < 2 or any(g.size < 1 for g in gs):

@@ -36,8 +36,9 @@ Law, per step of ``dt`` seconds, batched over B groups (avatar last in ``theta``
   ``omega_a = omega_hat + g * gain * wrap(delta - x)`` with the lead target scaled by g as well.
   A group that is already synchronized (r_bar >= sync_low + sync_width) gets exactly the naive
   avatar; why: a strongly coupled group holds itself together, and there both the lead and the
-  phase tracking lower its synchrony (the Calabrese 2022 group, docs/policies.md), while a poorly
-  synchronized group (r_bar <= sync_low) gets the full lead.
+  phase tracking lower its synchrony (the Calabrese 2022 group,
+  docs/notes/policies-ca-lead-sync.md), while a poorly synchronized group (r_bar <= sync_low) gets
+  the full lead.
 
 With dither = 0 the lead stays at ``lead0`` (no estimate); with gain = 0 (or g = 0) the law is
 the naive avatar. Pure numpy; every parameter may be a scalar or an array (B,) (one value per group,

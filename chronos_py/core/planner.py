@@ -223,41 +223,43 @@ def predict_r_net(model: FittedModel, recent: np.ndarray, adjacency: np.ndarray,
     C = 1 + len(leads)
     S = int(n_samples)
     R = B * C * S
-    b_of = np.repeat(np.arange(B), C * S)
-    c_of = np.tile(np.repeat(np.arange(C), S), B)
-    s_of = np.tile(np.arange(S), B * C)
-    A = np.asarray(adjacency, float)[b_of] * model.human_gain[b_of, None, None]  # (R, nh, nh)
-    ca = model.avatar_gain[b_of, None]
-    om = model.omega[b_of]
-    sd = model.noise_std[b_of]
-    lag = model.lag_steps[b_of]
-    ks = np.asarray(self_coupling, float)[b_of]  # (R, nh)
-    ring = recent[:, b_of].copy()  # (M1, R, n)
+    group_of_row = np.repeat(np.arange(B), C * S)
+    candidate_of_row = np.tile(np.repeat(np.arange(C), S), B)
+    draw_of_row = np.tile(np.arange(S), B * C)
+    # (R, nh, nh): every row is one (group, candidate, noise draw)
+    A = np.asarray(adjacency, float)[group_of_row] * model.human_gain[group_of_row, None, None]
+    avatar_gain = model.avatar_gain[group_of_row, None]
+    omega = model.omega[group_of_row]
+    noise_std = model.noise_std[group_of_row]
+    lag = model.lag_steps[group_of_row]
+    avatar_pull = np.asarray(self_coupling, float)[group_of_row]  # (R, nh)
+    ring = recent[:, group_of_row].copy()  # (M1, R, n)
     pos = M1 - 1
-    th = ring[pos].copy()
-    oh = np.asarray(omega_hat, float)[b_of].copy()
-    a_f = max(0.0, 1.0 - pole_rate * h)
-    lead = np.r_[0.0, np.asarray(leads, float)][c_of]
-    tracking = c_of > 0
+    theta = ring[pos].copy()
+    omega_hat_rows = np.asarray(omega_hat, float)[group_of_row].copy()
+    naive_memory = max(0.0, 1.0 - pole_rate * h)
+    lead = np.r_[0.0, np.asarray(leads, float)][candidate_of_row]
+    tracking = candidate_of_row > 0
     rows = np.arange(R)
     acc = np.zeros(R)
     for k in range(int(horizon_steps)):
         seen = ring[(pos - lag) % M1, rows]  # (R, n)
-        dh = th[:, :nh]
-        pull = np.einsum("rjk,rjk->rj", A, np.sin(seen[:, None, :nh] - dh[:, :, None]))
-        pull += ca * np.sin(seen[:, nh:] - dh)
-        z = rng.standard_normal((B, S, nh))[b_of, s_of]
-        x = np.angle(np.exp(1j * (th[:, nh:] - dh)).mean(axis=1))
-        wa = np.where(tracking, oh + gain * wrap(lead - x), oh)
-        new = np.empty_like(th)
-        new[:, :nh] = wrap(dh + h * (om + pull + sd * z))
-        new[:, nh] = wrap(th[:, nh] + h * (wa + (ks * np.sin(dh - th[:, nh:])).sum(axis=1)))
-        vel = wrap(new[:, :nh] - dh).mean(axis=1) / h
-        oh = a_f * oh + (1.0 - a_f) * vel
-        th = new
+        theta_h = theta[:, :nh]
+        pull = np.einsum("rjk,rjk->rj", A, np.sin(seen[:, None, :nh] - theta_h[:, :, None]))
+        pull += avatar_gain * np.sin(seen[:, nh:] - theta_h)
+        z = rng.standard_normal((B, S, nh))[group_of_row, draw_of_row]
+        x = np.angle(np.exp(1j * (theta[:, nh:] - theta_h)).mean(axis=1))
+        omega_a = np.where(tracking, omega_hat_rows + gain * wrap(lead - x), omega_hat_rows)
+        new = np.empty_like(theta)
+        new[:, :nh] = wrap(theta_h + h * (omega + pull + noise_std * z))
+        avatar_pulled = (avatar_pull * np.sin(theta_h - theta[:, nh:])).sum(axis=1)
+        new[:, nh] = wrap(theta[:, nh] + h * (omega_a + avatar_pulled))
+        vel = wrap(new[:, :nh] - theta_h).mean(axis=1) / h
+        omega_hat_rows = naive_memory * omega_hat_rows + (1.0 - naive_memory) * vel
+        theta = new
         pos = (pos + 1) % M1
-        ring[pos] = th
-        acc += np.abs(np.exp(1j * th[:, :nh]).mean(axis=1))
+        ring[pos] = theta
+        acc += np.abs(np.exp(1j * theta[:, :nh]).mean(axis=1))
         if (k + 1) % chunk_steps == 0:
             yield
     return (acc / max(int(horizon_steps), 1)).reshape(B, C, S).mean(axis=2)
