@@ -164,7 +164,8 @@ def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float 
 
 
 def summarize(groups_result: dict, label: str = "policy") -> dict:
-    """Compact per-group summary for the policy metadata: r_net, r_tot, % increases, the bar."""
+    """Compact per-group summary for the policy metadata: r_net, r_tot, % increases, and whether the
+    policy reaches the paper's CA and the best fixed frequency."""
     s = {}
     for key, grp in groups_result.items():
         p = grp[label]
