@@ -1,4 +1,4 @@
-# Alderisio et al. 2017, group 2 (7 people), as in the paper authors' own simulations (DESIGN §3).
+# Alderisio et al. 2017, group 2 (7 people), as in the paper authors' own simulations (docs/model.md §8).
 name: alderisio2017_group2
 description: >-
   Seven people in a ring; per-edge gain c/N = 4.40/7 (the avatar's edges too). omega_i(k) is drawn

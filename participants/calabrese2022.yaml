@@ -1,4 +1,4 @@
-# Calabrese et al. 2022 (5 people), as in the paper authors' own simulations (DESIGN §3).
+# Calabrese et al. 2022 (5 people), as in the paper authors' own simulations (docs/model.md §8).
 name: calabrese2022
 description: >-
   Five people in a ring; gain c = 1.6 on every edge, not normalized (the avatar's edges too).

@@ -1,4 +1,4 @@
-# Five synthetic humans who react 0.2 s late (issue 10's key case), for the networked delay proof
+# Five synthetic humans who react 0.2 s late (the key case of the delay study), for the networked delay proof
 # (protocols/delay_proof.yaml, chronos-sim netdelay). Natural frequencies: five of Alderisio et al.
 # 2017 group 1's (its slow member 2.9433 included, so the group does not lock by itself); ring,
 # per-edge gain c / N = 1.25 / 5 (the avatar's edges too, as in group 1's simulations).

@@ -1,4 +1,4 @@
-# Delay-compensating avatar (issue 10), kind ca_lead_v1 (chronos_py.core.lead): a naive avatar that
+# Delay-compensating avatar, kind ca_lead_v1 (chronos_py.core.lead): a naive avatar that
 # phase-locks a lead ahead of the group; the lead is kappa * omega_hat * L, where L is the loop lag
 # the avatar measures from the humans' response to a small phase dither, shrunk in strongly coupled
 # groups; the dither is kept just large enough for the humans' response to be measured.

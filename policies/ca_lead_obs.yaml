@@ -1,4 +1,4 @@
-# Delay-compensating avatar (issue 10), kind ca_lead_v1, trained on what a server-hosted avatar
+# Delay-compensating avatar, kind ca_lead_v1, trained on what a server-hosted avatar
 # sees: the humans' phases as Algorithm 1 estimates them from 40 Hz hand positions
 # A± cos(theta) + motor noise (chronos_py.core.observation), extrapolated inside each tick.
 # Reproduce: chronos-train --config policies/ca_lead_obs.yaml --out policies/ca_lead_obs.pt

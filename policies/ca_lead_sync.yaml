@@ -1,4 +1,4 @@
-# Delay-compensating avatar with a synchrony gate (issue 10), kind ca_lead_sync_v1
+# Delay-compensating avatar with a synchrony gate, kind ca_lead_sync_v1
 # (chronos_py.core.lead): ca_lead's law (a naive avatar that phase-locks a lead kappa * omega_hat * L
 # ahead of the group, L the loop lag it measures from the humans' response to a small dither, the
 # lead shrunk as 1 / (1 + (G / coupling_scale)^2) with the humans' response gain G), with its phase

@@ -1,4 +1,4 @@
-# Model-predictive avatar (issue 10) for exact phases (the simulated studies), kind ca_plan_v1
+# Model-predictive avatar for exact phases (the simulated studies), kind ca_plan_v1
 # (chronos_py.core.planner): it fits a delayed Kuramoto model of the humans it watches (each one's
 # frequency, the shared coupling, the avatar's pull and the loop lag L, by least squares over the
 # last 120 s), simulates that model 60 s ahead under the naive avatar and under each candidate

@@ -1,4 +1,4 @@
-# Model-predictive avatar (issue 10) for the server, kind ca_plan_v1 (chronos_py.core.planner):
+# Model-predictive avatar for the server, kind ca_plan_v1 (chronos_py.core.planner):
 # it fits a delayed Kuramoto model of the humans it watches (each one's frequency, the coupling
 # and the loop lag L, over the last 120 s), simulates that model 60 s ahead under the naive avatar
 # and under each candidate lead, and leads by the one predicted best (or stays naive). It is not

@@ -1,4 +1,4 @@
-# Networked proof of issue 10: a CA against the naive avatar and no avatar (P), with humans who
+# Networked proof of the delay-compensating avatar: a CA against the naive avatar and no avatar (P), with humans who
 # react late (run with chronos-server --synthetic 5 --synthetic-profile synthetic_delayed.yaml, or
 # chronos-sim netdelay, which also writes the statistics). Ring of five, an avatar added and seen by
 # everyone; the avatar's edges carry c / N = 1.25 / 5 like the humans' (group_size). 10 trials per
@@ -7,7 +7,7 @@
 version: 1
 name: delay_proof
 description: >-
-  P, CA, NA x10 each in seeded random order, 20 s trials (issue 10 networked proof).
+  P, CA, NA x10 each in seeded random order, 20 s trials (networked delay proof).
 participants: 5
 seed: 20261210
 timing:
