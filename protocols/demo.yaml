@@ -16,6 +16,7 @@ questionnaire:
   timeout_s: 5
 replaced_behaviour: rest
 participant_loss: continue
+participant_fields: [age, handedness]
 
 graphs:
   ring: {kind: ring}

@@ -20,6 +20,7 @@ questionnaire:
   timeout_s: 30
 replaced_behaviour: rest      # the participant the avatar replaces is asked to rest ("alone": moves alone)
 participant_loss: continue    # a participant who drops mid-trial: the trial goes on (recorded as such)
+participant_fields: [age, handedness]   # entered per participant before the first trial (recorded only)
 
 graphs:
   ring: {kind: ring}

@@ -6,7 +6,8 @@ avatar, one view per participant per tick) and either
 
 - a *protocol* (``--protocol five_conditions.yaml``, recorded to ``--record DIR``, resumable with
   ``--resume REC``; see chronos_py.protocol), or
-- a *free session*: waiting -> countdown -> trial (ring graph unless ``--graph``; avatar from
+- a *free session*: a one-trial protocol run by the same session machine (chronos_py.protocol.free):
+  waiting -> countdown -> trial (ring graph unless ``--graph``; avatar from
   ``--avatar ca|naive|fixed|none``) for ``--duration`` seconds (until Ctrl-C without it) ->
   optional questionnaire -> end.
 
@@ -105,7 +106,8 @@ def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Pop
 
 
 def _live_sink(args, base):
-    """Tee the recorder with a live Rerun view when --rerun is given (issue 8's LiveRerunSink)."""
+    """Tee the recorder with a live Rerun view (LiveRerunSink) when --rerun, --rerun-connect or
+    --rerun-save is given."""
     if not (args.rerun or args.rerun_connect or args.rerun_save):
         return base, None
     from chronos_py.recording.writer import Tee
@@ -116,60 +118,36 @@ def _live_sink(args, base):
     return Tee(base, live), live
 
 
-def _free_session(coord, roster: list[int], args, stop: threading.Event) -> dict:
-    from chronos_py.server.trial import AvatarSpec, default_free_spec
+def _free_plan(args, roster: list[int], session: str):
+    """The free session's flags as a one-trial protocol plan (chronos_py.protocol.free); its
+    recording path is set once the recorder exists."""
+    from chronos_py.protocol.free import free_session_plan
+    from chronos_py.server.trial import parse_edges
 
-    coord.set_state("waiting", expected=len(roster), message="waiting for participants")
-    t_end = time.monotonic() + args.wait_timeout
-    while not stop.is_set() and not set(roster) <= coord.present() and time.monotonic() < t_end:
-        stop.wait(0.05)
-    if not set(roster) <= coord.present():
-        print(f"chronos-server: starting with {sorted(coord.present())} present of {roster}", flush=True)
-    avatar = None
-    if args.avatar != "none":
-        avatar = AvatarSpec(kind=args.avatar, policy=args.policy if args.avatar == "ca" else None,
-                            fixed_omega=args.fixed_omega if args.avatar == "fixed" else None,
-                            coupling=args.avatar_coupling)
-    spec = default_free_spec(roster, graph=args.graph, avatar=avatar,
-                             slot_seed=args.seed if args.seed is not None else 0, directed=args.directed)
-    if args.graph == "custom":
-        from dataclasses import replace as _replace
+    return free_session_plan(
+        roster, session=session, recording_path=None,
+        graph=args.graph, directed=args.directed,
+        adjacency=parse_edges(args.edges, roster, args.directed) if args.graph == "custom" else None,
+        avatar=args.avatar, policy=args.policy, fixed_omega=args.fixed_omega,
+        coupling=args.avatar_coupling, duration_s=args.duration, countdown_s=args.countdown,
+        wait_timeout_s=args.wait_timeout, questionnaire=args.questionnaire,
+        questionnaire_timeout_s=args.questionnaire_timeout, seed=args.seed)
 
-        from chronos_py.server.trial import parse_edges
-        spec = _replace(spec, adjacency=parse_edges(args.edges, roster, args.directed))
-    coord.apply_trial(spec)
-    now = coord.now_ns()
-    if args.countdown > 0 and not stop.is_set():
-        coord.set_state("countdown", 0, now + int(args.countdown * 1e9), n_trials=1, condition="free")
-        stop.wait(args.countdown)
-    t_start = time.monotonic()
-    dur = args.duration
-    coord.set_state("trial", 0, coord.now_ns() + int(dur * 1e9) if dur else None, n_trials=1, condition="free")
-    last_print = t_start
-    while not stop.is_set() and (dur is None or time.monotonic() - t_start < dur):
-        stop.wait(0.05 if dur is None else min(0.05, max(0.0, dur - (time.monotonic() - t_start))))
-        if time.monotonic() - last_print >= 5.0:
-            last_print = time.monotonic()
-            rn, rt = coord.live_order()
-            print(f"trial 1/1 free  t={last_print - t_start:5.1f}s  <r_net>={rn:.3f} <r_tot>={rt:.3f}  "
-                  f"present={sorted(coord.present())}", flush=True)
-    r_net, r_tot = coord.live_order()
-    answers = []
-    if args.questionnaire and not stop.is_set():
-        coord.set_state("questionnaire", 0, coord.now_ns() + int(args.questionnaire_timeout * 1e9))
-        asked = {}
-        for pid in sorted(coord.present()):
-            n_slots = len(coord.slot_identities(pid))
-            asked[pid] = coord.ask(pid, 0, list(range(1, n_slots + 1)) + [0],
-                                   timeout_s=args.questionnaire_timeout)
-        t_q = time.monotonic() + args.questionnaire_timeout
-        while not stop.is_set() and time.monotonic() < t_q and len(answers) < len(asked):
-            answers += coord.take_answers()
-            stop.wait(0.05)
-        answers += coord.take_answers()
-    coord.set_state("end", 0, message="the session is over, thank you")
-    time.sleep(0.3)  # let the end event reach everybody
-    return {"r_net": r_net, "r_tot": r_tot, "answers": answers}
+
+def _free_summary_line(summary, coord) -> str:
+    """The free session's closing line: the trial's order parameters and the tick statistics."""
+    stopped = [o for o in summary.outcomes if o.status == "stopped"]
+    r_net, r_tot = (stopped[-1].r_net, stopped[-1].r_tot) if stopped else (None, None)
+    nan = float("nan")
+    st = coord.stats()
+    answers = sum(a.answered for a in summary.answers)
+    return (f"<r_net>={r_net if r_net is not None else nan:.4f} "
+            f"<r_tot>={r_tot if r_tot is not None else nan:.4f} ticks={st['ticks']} "
+            f"missed_deadlines={st['missed_deadlines']} late_p99_ms={st['late_p99_ns'] / 1e6:.3f} "
+            f"proc_p50_ms={st['proc_p50_ns'] / 1e6:.3f} proc_p99_ms={st['proc_p99_ns'] / 1e6:.3f} "
+            f"wait_p50_ms={st['wait_p50_ns'] / 1e6:.3f} wait_p99_ms={st['wait_p99_ns'] / 1e6:.3f} "
+            f"accepted={st['accepted']} "
+            f"rejected={sum(st['rejected'].values())} answers={answers}")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -216,8 +194,13 @@ def main(argv: list[str] | None = None) -> int:
             synth_ids = roster[: int(args.synthetic)]
     else:
         session = args.session or keys.DEFAULT_SESSION
+        try:
+            free_plan = _free_plan(args, roster, session)
+        except ValueError as e:
+            print(f"chronos-server: {e}", file=sys.stderr)
+            return 2
 
-    # access control (issue 9): usrpwd + ACL on the embedded router, or the server's own account
+    # access control: usrpwd + ACL on the embedded router, or the server's own account
     # when joining an external router; unauthenticated (with a loud banner) without a secrets file
     from chronos_py.security import RouterSecurity, apply_client_auth, refuse_secrets_in_cfg
     try:
@@ -254,8 +237,11 @@ def main(argv: list[str] | None = None) -> int:
             from chronos_py.recording.writer import Recorder
             rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
             recorder = Recorder(rec_path, session_id=session)
+            free_plan.recording_path = recorder.path
         sink, live = _live_sink(args, recorder)
-        coord = Coordinator(session=session, zenoh_config=cfg, sink=sink, roster=set(roster),
+        from chronos_py.protocol.feed import CoordinatorFeed
+        feed = CoordinatorFeed(sink)  # the session machine's view of the coordinator's records
+        coord = Coordinator(session=session, zenoh_config=cfg, sink=feed, roster=set(roster),
                             tick_hz=args.tick_hz, avatar_integration=args.avatar_integration,
                             realtime=args.realtime, prepare_lead_ms=args.prepare_lead_ms,
                             post_view_pause_ms=args.post_view_pause_ms)
@@ -276,20 +262,21 @@ def main(argv: list[str] | None = None) -> int:
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
                 synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)
+            from chronos_py.protocol.runner import SessionRun
             if plan is not None:
-                from chronos_py.protocol.runner import run_protocol
-                summary = run_protocol(coord, plan, recorder, stop=stop)
+                run = SessionRun(coord, plan, recorder, feed)
+            else:
+                run = SessionRun(coord, free_plan, recorder, feed,
+                                 progress_every_s=5.0, linger_s=0.3, stop_completes_trial=True,
+                                 open_ended_trials=args.duration is None, announce=False)
+            # run.desk is the session's OperatorDesk (chronos_py.protocol.operator): the
+            # experimenter's controls, participant information and status, from any thread
+            summary = run.run(stop)
+            if plan is not None:
                 print(summary.render(), flush=True)
                 rc = int(summary.exit_code)
             else:
-                out = _free_session(coord, roster, args, stop)
-                st = coord.stats()
-                print(f"<r_net>={out['r_net']:.4f} <r_tot>={out['r_tot']:.4f} ticks={st['ticks']} "
-                      f"missed_deadlines={st['missed_deadlines']} late_p99_ms={st['late_p99_ns'] / 1e6:.3f} "
-                      f"proc_p50_ms={st['proc_p50_ns'] / 1e6:.3f} proc_p99_ms={st['proc_p99_ns'] / 1e6:.3f} "
-                      f"wait_p50_ms={st['wait_p50_ns'] / 1e6:.3f} wait_p99_ms={st['wait_p99_ns'] / 1e6:.3f} "
-                      f"accepted={st['accepted']} "
-                      f"rejected={sum(st['rejected'].values())} answers={len(out['answers'])}", flush=True)
+                print(_free_summary_line(summary, coord), flush=True)
     except KeyboardInterrupt:
         rc = 130
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up

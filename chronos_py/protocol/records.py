@@ -1,4 +1,5 @@
-"""The runner's recording messages (MCAP topics /session, /trial, /questionnaire, /solo_frequency).
+"""The session machine's recording messages (MCAP topics /session, /trial, /questionnaire,
+/solo_frequency, /operator, /participant_info).
 
 Times are server-clock integer ns (``coordinator.now_ns()``, Unix epoch), frequencies rad/s.
 """
@@ -17,10 +18,11 @@ class _Record(BaseModel):
 
 
 class SessionEvent(_Record):
-    """Session-level state: waiting for participants, started, resumed, finished, aborted."""
+    """Session-level state: waiting for participants, started, resumed (a new part of the
+    session from its recording), finished, ended (by the operator; resumable), aborted."""
 
     session_id: str
-    event: Literal["waiting", "started", "resumed", "finished", "aborted"]
+    event: Literal["waiting", "started", "resumed", "finished", "ended", "aborted"]
     time_ns: int
     next_trial: int | None = Field(default=None, description="index of the next trial to run")
     n_trials: int
@@ -32,18 +34,19 @@ class SessionEvent(_Record):
 
 
 class TrialEvent(_Record):
-    """One trial's bookkeeping. ``countdown`` carries the applied setup; ``stopped`` the outcome."""
+    """One trial's bookkeeping. ``countdown`` carries the applied setup; ``stopped`` the outcome;
+    ``skipped``: the operator skipped it (it is not run, and not run on resume either)."""
 
     session_id: str
     trial_index: int
     n_trials: int
     condition: str
-    event: Literal["countdown", "started", "stopped", "aborted"]
+    event: Literal["countdown", "started", "stopped", "aborted", "skipped"]
     time_ns: int
     block: int
     repetition: int
     setup: TrialSetup | None = None
-    planned_duration_s: float
+    planned_duration_s: float | None = Field(description="None: until the session is stopped")
     started_ns: int | None = None
     stopped_ns: int | None = None
     present: list[int] = Field(default_factory=list)
@@ -83,4 +86,33 @@ class SoloFrequency(_Record):
     omega: float = Field(description="mean over trials of the per-trial mean frequency (rad/s)")
     per_trial: list[float]
     trials: list[int]
+    time_ns: int
+
+
+class OperatorRecord(_Record):
+    """An operator action the session machine accepted and applied (the web console, a test)."""
+
+    session_id: str
+    action: Literal["start", "pause", "resume", "repeat", "skip", "end"]
+    time_ns: int = Field(description="server time the machine applied it")
+    requested_ns: int = Field(description="server time it was requested")
+    source: str = Field(description="who asked: console, terminal, test, ...")
+    reason: str = Field(default="", max_length=500)
+    state: str = Field(description="the session's state when it was applied")
+    trial_index: int | None = Field(default=None, description="the trial it concerns: the one "
+                                    "repeated or skipped; the current one otherwise")
+    participants: list[int] = Field(default_factory=list,
+                                    description="start: the missing participants started without")
+    message: str = Field(default="", description="what the machine did, in words")
+
+
+class ParticipantInfo(_Record):
+    """Who a participant is, as the experimenter entered it before the first trial. Recorded
+    only; never sent to participants."""
+
+    session_id: str
+    participant: int
+    subject_code: str
+    fields: dict[str, str] = Field(default_factory=dict,
+                                   description="the protocol's participant_fields, by name")
     time_ns: int

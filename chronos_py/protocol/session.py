@@ -3,7 +3,7 @@
     plan = prepare_session("demo.yaml", "recordings")                 # a new session
     plan = prepare_session(None, "recordings", resume="recordings/S.mcap")   # continue S
     with plan.open_recorder({"server": {"tick_hz": 40}}) as rec:
-        ...  run_protocol(coordinator, plan, rec)
+        ...  SessionRun(coordinator, plan, rec, feed).run()      # chronos_py.protocol.runner
 
 A new session gets an id ``<UTC time>-<6 hex>`` and the file ``<DIR>/<id>.mcap``. Resuming
 reads the given recording (finished, recovered, or cut short by ``kill -9``: the stream reader
@@ -26,8 +26,6 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from pydantic import BaseModel
-
 import chronos_py
 from chronos_py.recording import Recorder, RecordingReader
 
@@ -39,6 +37,8 @@ TOPIC_SESSION = "/session"
 TOPIC_TRIAL = "/trial"
 TOPIC_QUESTIONNAIRE = "/questionnaire"
 TOPIC_SOLO = "/solo_frequency"
+TOPIC_OPERATOR = "/operator"
+TOPIC_PARTICIPANT_INFO = "/participant_info"
 
 
 class ResumeError(ValueError):
@@ -127,12 +127,16 @@ def policy_metadata(spec: ProtocolSpec, spec_file: Path | None) -> dict[str, dic
 
 @dataclass
 class ResumeState:
-    """What a previous part of the session left: finished trials and Solo estimates."""
+    """What the previous parts of a session left: finished and skipped trials, the trials the
+    operator asked to repeat that have not run again yet, Solo estimates, participant information."""
 
     source: Path
     part: int
     completed: set[int] = field(default_factory=set)
+    skipped: set[int] = field(default_factory=set)
+    repeats: list[int] = field(default_factory=list)
     solo: dict[int, dict[int, float]] = field(default_factory=dict)  # pid -> {trial: rad/s}
+    participant_info: dict[int, dict[str, str]] = field(default_factory=dict)
     truncated: bool = False
 
 
@@ -158,9 +162,19 @@ class SessionPlan:
         return set(self.resume.completed) if self.resume else set()
 
     @property
+    def skipped(self) -> set[int]:
+        return set(self.resume.skipped) if self.resume else set()
+
+    @property
+    def repeats(self) -> list[int]:
+        return list(self.resume.repeats) if self.resume else []
+
+    @property
     def first_trial(self) -> int | None:
         """Index of the first trial still to run (None: all done)."""
-        done = self.completed
+        if self.repeats:
+            return self.repeats[0]
+        done = self.completed | self.skipped
         for t in self.schedule.trials:
             if t.index not in done:
                 return t.index
@@ -181,6 +195,8 @@ class SessionPlan:
                         "started_utc": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                         "previous_file": self.resume.source.name if self.resume else "",
                         "completed_before": sorted(self.completed),
+                        "skipped_before": sorted(self.skipped),
+                        "repeats_pending": self.repeats,
                         "first_trial": "" if self.first_trial is None else str(self.first_trial),
                         "wire_session": self.wire_session},
             "protocol": {"name": spec.name,
@@ -197,9 +213,9 @@ class SessionPlan:
         }
 
     def open_recorder(self, extra_metadata: dict[str, dict[str, object]] | None = None,
-                      **recorder_kw) -> "SessionRecorder":
+                      **recorder_kw) -> Recorder:
         """Create the session's recording file and write its metadata records."""
-        rec = SessionRecorder(self.recording_path, session_id="", **recorder_kw)
+        rec = Recorder(self.recording_path, session_id="", **recorder_kw)
         try:
             rec.session_id = self.session_id
             for name, data in self.metadata().items():
@@ -212,37 +228,9 @@ class SessionPlan:
         return rec
 
 
-class SessionRecorder(Recorder):
-    """A :class:`Recorder` with taps: callbacks that see the messages of a topic after they are
-    written (the runner taps ``/phases`` for the Solo frequencies). A failing tap is counted."""
-
-    def __init__(self, *args, **kw):
-        super().__init__(*args, **kw)
-        self._taps: dict[str, list] = {}
-
-    def add_tap(self, topic: str, fn) -> None:
-        self._taps.setdefault(topic, []).append(fn)
-
-    def remove_tap(self, topic: str, fn) -> None:
-        if fn in self._taps.get(topic, []):
-            self._taps[topic].remove(fn)
-
-    def write(self, topic: str, message: BaseModel, log_time_ns: int | None = None,
-              publish_time_ns: int | None = None) -> bool:
-        ok = super().write(topic, message, log_time_ns, publish_time_ns)
-        for fn in list(self._taps.get(topic, ())):
-            try:
-                fn(message)
-            except Exception as exc:  # noqa: BLE001
-                self._error(f"<tap {topic}>", exc)
-        return ok
-
-    __call__ = write
-
-
 def read_resume_state(path: Path) -> tuple[RecordingReader, ResumeState]:
     """Read what a recording (part k of a session) says about finished trials and Solo estimates."""
-    from .records import SoloFrequency, TrialEvent
+    from .records import OperatorRecord, ParticipantInfo, SoloFrequency, TrialEvent
     if not path.exists():
         raise ResumeError(f"cannot resume: {path} does not exist")
     try:
@@ -257,15 +245,30 @@ def read_resume_state(path: Path) -> tuple[RecordingReader, ResumeState]:
     try:
         part = int(meta.get("part", "0"))
         completed = set(json.loads(meta.get("completed_before", "[]")))
+        skipped = set(json.loads(meta.get("skipped_before", "[]")))
+        repeats = list(json.loads(meta.get("repeats_pending", "[]")))
     except ValueError as exc:
         raise ResumeError(f"cannot resume from {path}: bad session metadata ({exc})") from None
-    state = ResumeState(source=path, part=part, completed=completed, truncated=r.truncated)
-    for m in r.messages([TOPIC_TRIAL, TOPIC_SOLO]):
+    state = ResumeState(source=path, part=part, completed=completed, skipped=skipped, repeats=repeats,
+                        truncated=r.truncated)
+    for m in r.messages([TOPIC_TRIAL, TOPIC_SOLO, TOPIC_OPERATOR, TOPIC_PARTICIPANT_INFO]):
         msg = m.message
         if isinstance(msg, TrialEvent) and msg.event == "stopped":
+            # a stop of a trial already done is the run of a requested repeat
+            if msg.trial_index in state.completed and msg.trial_index in state.repeats:
+                state.repeats.remove(msg.trial_index)
             state.completed.add(msg.trial_index)
+        elif isinstance(msg, TrialEvent) and msg.event == "skipped":
+            if msg.trial_index in state.repeats:
+                state.repeats.remove(msg.trial_index)
+            else:
+                state.skipped.add(msg.trial_index)
+        elif isinstance(msg, OperatorRecord) and msg.action == "repeat" and msg.trial_index is not None:
+            state.repeats.append(msg.trial_index)
         elif isinstance(msg, SoloFrequency):
             state.solo[msg.participant] = dict(zip(msg.trials, msg.per_trial))
+        elif isinstance(msg, ParticipantInfo):
+            state.participant_info[msg.participant] = {"subject_code": msg.subject_code, **msg.fields}
     return r, state
 
 

@@ -97,7 +97,11 @@ class TimingSpec(Spec):
     countdown_s: Seconds = 5.0
     rest_s: Seconds = Field(default=10.0, description="rest after each trial (s), after the questionnaire")
     wait_timeout_s: Seconds | None = Field(
-        default=None, description="give up (exit non-zero) if participants are missing this long; null: wait forever")
+        default=None, description="participants missing this long: give up (exit non-zero) or start "
+        "without them (on_wait_timeout); null: wait forever")
+    on_wait_timeout: Literal["abort", "start"] = Field(
+        default="abort", description="abort: end the session; start: run the trial with those present "
+        "(needs participant_loss: continue)")
 
 
 class QuestionnaireSpec(Spec):
@@ -123,6 +127,10 @@ class ProtocolSpec(Spec):
     participant_loss: Literal["continue", "abort"] = Field(
         default="continue", description="a participant leaves mid-trial: the trial goes on "
         "(continue), or is aborted and run again when everyone is back (abort)")
+    participant_fields: list[Name] = Field(
+        default_factory=list, description="what the experimenter enters per participant before the "
+        "first trial besides the subject code (e.g. age, handedness): recorded, never sent to "
+        "participants")
     graphs: dict[Name, GraphSpec] = Field(min_length=1)
     policies: dict[Name, PolicySpec] = Field(default_factory=dict)
     avatars: dict[Name, AvatarSpec] = Field(default_factory=dict)
@@ -197,6 +205,13 @@ def _check_references(spec: ProtocolSpec) -> list[tuple[tuple, str]]:
         if any(i < 1 or i > 9999 for i in spec.participant_ids):
             bad.append((("participant_ids",), "ids must be in 1..9999"))
     known = set(ids)
+    if len(set(spec.participant_fields)) != len(spec.participant_fields):
+        bad.append((("participant_fields",), "field names must be unique"))
+    if "subject_code" in spec.participant_fields:
+        bad.append((("participant_fields",), "subject_code is always asked: leave it out"))
+    if spec.timing.on_wait_timeout == "start" and spec.participant_loss == "abort":
+        bad.append((("timing", "on_wait_timeout"), "start needs participant_loss: continue (with "
+                    "abort every trial started without someone would be aborted)"))
 
     def names(d) -> str:
         return ", ".join(d) or "none"

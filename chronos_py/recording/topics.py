@@ -42,6 +42,12 @@ SESSION = register("/session", "chronos_py.protocol.records.SessionEvent", "runn
                    "session state changes: waiting for participants, started, resumed, finished, aborted")
 SOLO = register("/solo_frequency", "chronos_py.protocol.records.SoloFrequency", "runner",
                 "per participant: natural frequency estimated from the Solo trials (rad/s)")
+OPERATOR = register("/operator", "chronos_py.protocol.records.OperatorRecord", "runner",
+                    "every operator action applied (start now, pause, resume, repeat, skip, end), "
+                    "with its reason and source")
+PARTICIPANT_INFO = register("/participant_info", "chronos_py.protocol.records.ParticipantInfo", "runner",
+                            "per participant: the subject code and the protocol's participant_fields, "
+                            "as entered before the first trial (never sent to participants)")
 
 # Written by the coordinator (chronos_py.server), models in chronos_py.wire.
 _W, _R = "chronos_py.wire.messages.", "chronos_py.wire.records."

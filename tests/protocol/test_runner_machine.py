@@ -8,72 +8,16 @@ import numpy as np
 import pytest
 
 from chronos_py.core.angles import wrap
+from chronos_py.protocol.commands import ApplyTrial
 from chronos_py.protocol.records import QuestionnaireResult, SessionEvent, SoloFrequency, TrialEvent
-from chronos_py.protocol.runner import ApplyTrial, Ask, Observation, PhaseLog, Record, SessionMachine, SetState
+from chronos_py.protocol.machine import SessionMachine
+from chronos_py.protocol.phaselog import PhaseLog
 from chronos_py.protocol.schedule import make_schedule
 from chronos_py.protocol.solo import choose_replaced, mean_frequency
 from chronos_py.protocol.spec import load_protocol
 from chronos_py.wire.records import PhaseEstimates
 
-NATURAL = {1: 3.0, 2: 3.9, 3: 4.2, 4: 4.6, 5: 6.0}  # rad/s; mean 4.34 -> closest p3, farthest p5
-TICK = 25_000_000
-
-
-class World:
-    """What a coordinator would report: the clock, presence, slots, answers, /phases records."""
-
-    def __init__(self, machine: SessionMachine, present=(1, 2, 3, 4, 5), answer_with=None):
-        self.m, self.now, self.present = machine, 1_000_000_000_000, set(present)
-        self.answers: list = []
-        self.answer_with = answer_with  # pid -> choice function or None (never answer)
-        self.routing: dict[int, list[str]] = {}
-        self.cmds: list = []
-        self.states: list[str] = []
-
-    def slot_identities(self, pid):
-        return self.routing.get(pid, [])
-
-    def apply(self, setup):
-        ids = setup.participant_ids
-        A = np.asarray(setup.graph_adjacency)
-        av = setup.avatar
-        self.routing = {}
-        for i, p in enumerate(ids):
-            if av is not None and av.replaces == p:
-                self.routing[p] = []
-                continue
-            seen = [f"p{ids[j]}" for j in range(len(ids)) if A[i, j] and not (av and ids[j] == av.replaces)]
-            if av is not None and p in av.attach:
-                seen.append("avatar")
-            self.routing[p] = seen
-
-    def run(self, max_s=600.0):
-        t_end = self.now + int(max_s * 1e9)
-        while not self.m.done and self.now < t_end:
-            obs = Observation(self.now, set(self.present), self.answers, (0.5, 0.6), self.slot_identities)
-            self.answers = []
-            for c in self.m.step(obs):
-                self.cmds.append(c)
-                if isinstance(c, ApplyTrial):
-                    self.apply(c.setup)
-                elif isinstance(c, SetState):
-                    self.states.append(c.state)
-                elif isinstance(c, Ask):
-                    self.m.asked(c.pid, f"q{c.pid}")
-                    if self.answer_with:
-                        self.answers.append((c.pid, c.trial_index, self.answer_with(c), self.now))
-            if self.m.state == "trial":  # the coordinator's /phases at 40 Hz
-                t_s = self.now / 1e9
-                theta = [float(wrap(NATURAL[p] * t_s + p)) for p in sorted(NATURAL)]
-                self.m.phase_log.add(PhaseEstimates(
-                    tick=0, server_time_ns=self.now, participants=sorted(NATURAL), x=[0.0] * 5,
-                    theta=theta, amp_pos=[1.0] * 5, amp_neg=[1.0] * 5, fresh=[True] * 5, r_net=0.5, r_tot=0.5))
-            self.now += TICK
-        return self
-
-    def records(self, kind):
-        return [c.message for c in self.cmds if isinstance(c, Record) and isinstance(c.message, kind)]
-
+from session_world import NATURAL, World
 
 def _machine(name="demo", **kw):
     spec = load_protocol(name)
@@ -109,12 +53,12 @@ def test_solo_frequencies_and_replacement_closest_farthest():
     rc, rf = setups["CA-RC"].avatar, setups["CA-RF"].avatar
     assert rc.replaces == 3 and rf.replaces == 5
     assert rc.group_mean_frequency == pytest.approx(np.mean(list(NATURAL.values())))
-    assert rc.attach == [2, 4] and rc.replaced_behaviour == "rest"  # ring neighbours of p3
-    assert setups["CA"].avatar.attach == [1, 2, 3, 4, 5] and setups["CA"].avatar.replaces is None
+    assert rc.attach == (2, 4) and rc.observes == (2, 4) and rc.replaced_behaviour == "rest"  # ring neighbours of p3
+    assert setups["CA"].avatar.attach == (1, 2, 3, 4, 5) and setups["CA"].avatar.replaces is None
     assert setups["CA"].avatar.policy == "ca.pt" and setups["NA"].avatar.kind == "naive"
     assert setups["P"].avatar is None and setups["Solo"].graph == "solo"
-    assert np.asarray(setups["Solo"].graph_adjacency).sum() == 0
-    assert np.asarray(setups["P"].graph_adjacency).sum() == 10  # undirected 5-ring
+    assert setups["Solo"].matrix().sum() == 0
+    assert setups["P"].matrix().sum() == 10  # undirected 5-ring
 
 
 def test_questionnaire_chance_correctness_and_timeouts():

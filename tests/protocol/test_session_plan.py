@@ -7,8 +7,8 @@ import json
 import pytest
 
 from chronos_py.protocol.records import SoloFrequency
-from chronos_py.protocol.runner import SessionMachine
-from chronos_py.protocol.session import ResumeError, SessionRecorder, prepare_session
+from chronos_py.protocol.machine import SessionMachine
+from chronos_py.protocol.session import ResumeError, prepare_session
 from chronos_py.protocol.spec import ProtocolError
 from chronos_py.recording import RecordingReader
 from chronos_py.resources import data_dir
@@ -35,7 +35,7 @@ def test_new_session_plan_and_recorder_metadata(lab, tmp_path):
     assert plan.policies["ca"]["file"] == "pol.pt" and len(plan.policies["ca"]["sha256"]) == 64
     assert plan.policy_path("ca").endswith("pol.pt")
     with plan.open_recorder({"server": {"tick_hz": 40}}) as rec:
-        assert isinstance(rec, SessionRecorder)
+        assert rec.path == plan.recording_path
     r = RecordingReader(plan.recording_path)
     md = r.metadata
     assert r.session_id == plan.session_id and not r.truncated
@@ -72,8 +72,6 @@ def test_clear_errors_before_anything_starts(lab, tmp_path):
 def test_resume_state_from_a_cut_recording(lab, tmp_path):
     plan = prepare_session(lab, tmp_path / "rec")
     rec = plan.open_recorder(flush_interval_s=0)
-    seen = []
-    rec.add_tap("/phases", seen.append)
     m = SessionMachine(plan.protocol, plan.schedule, plan.session_id, policy_paths={"ca": "x"})
     now = 10**18
     for t in plan.schedule.trials[:2]:
@@ -87,7 +85,6 @@ def test_resume_state_from_a_cut_recording(lab, tmp_path):
     ph = PhaseEstimates(tick=1, server_time_ns=now, participants=[1], x=[0.0], theta=[0.0], amp_pos=[1.0],
                         amp_neg=[1.0], fresh=[True], r_net=1.0, r_tot=1.0)
     rec.write("/phases", ph)
-    assert seen == [ph]  # the tap sees what is recorded
     rec.flush()
     # simulate kill -9: copy the file as it is on disk (never finished)
     src = plan.recording_path

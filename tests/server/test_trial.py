@@ -47,20 +47,18 @@ def test_pacemaker_observes_nobody_and_custom_graph():
     assert r.slots[4] == [9] and r.slots[9] == [AVATAR] and r.avatar_observes == ()
 
 
-def test_from_setup_duck_typed():
-    class Av:
-        kind, policy, fixed_omega, attach, mode, replaces = "naive", None, None, [1, 2], "bidirectional", None
-        replaced_behaviour, naive_coefficient = "rest", 0.25
-
-    class Setup:
-        trial_index, condition, participant_ids = 3, "NA", [1, 2]
-        graph_adjacency = [[0, 1], [1, 0]]
-        avatar, slot_seed = Av(), 11
-
-    spec = from_setup(Setup())
+def test_from_setup_takes_the_recorded_form():
+    recorded = {"trial_index": 3, "condition": "NA", "participant_ids": [1, 2],
+                "graph_adjacency": [[0, 1], [1, 0]], "slot_seed": 11,
+                "avatar": {"kind": "naive", "attach": [1, 2], "replaces": None}}
+    spec = from_setup(recorded)
     assert spec.participants == (1, 2) and spec.trial_index == 3 and spec.slot_seed == 11
     assert spec.avatar.kind == "naive" and spec.avatar.attach == (1, 2)
     assert np.array_equal(spec.matrix(), [[0, 1], [1, 0]])
+    assert from_setup(spec) is spec
+    assert from_setup(spec.model_dump(by_alias=True)) == spec
+    with pytest.raises(TypeError):
+        from_setup(object())
 
 
 def test_errors():
