@@ -6,8 +6,7 @@ import json
 
 import pytest
 
-from chronos_py.protocol.records import SoloFrequency
-from chronos_py.protocol.machine import SessionMachine
+from chronos_py.protocol.records import SoloFrequency, TrialEvent
 from chronos_py.protocol.session import ResumeError, prepare_session
 from chronos_py.protocol.spec import ProtocolError
 from chronos_py.recording import RecordingReader
@@ -72,16 +71,19 @@ def test_clear_errors_before_anything_starts(lab, tmp_path):
 def test_resume_state_from_a_cut_recording(lab, tmp_path):
     plan = prepare_session(lab, tmp_path / "rec")
     rec = plan.open_recorder(flush_interval_s=0)
-    m = SessionMachine(plan.protocol, plan.schedule, plan.session_id, policy_paths={"ca": "x"})
     now = 10**18
+
+    def event(t, kind, at, **kw):
+        return TrialEvent(session_id=plan.session_id, trial_index=t.index, n_trials=len(plan.schedule),
+                          condition=t.condition, event=kind, time_ns=at, block=t.block,
+                          repetition=t.repetition, planned_duration_s=4.0, **kw)
+
     for t in plan.schedule.trials[:2]:
-        m.current = t
-        rec.write("/trial", m._trial_event("started", now).message)
-        rec.write("/trial", m._trial_event("stopped", now + 1, started_ns=now, stopped_ns=now + 1).message)
+        rec.write("/trial", event(t, "started", now))
+        rec.write("/trial", event(t, "stopped", now + 1, started_ns=now, stopped_ns=now + 1))
     rec.write("/solo_frequency", SoloFrequency(session_id=plan.session_id, participant=2, omega=4.1,
                                                per_trial=[4.1], trials=[0], time_ns=now))
-    m.current = plan.schedule.trials[2]
-    rec.write("/trial", m._trial_event("started", now + 5).message)
+    rec.write("/trial", event(plan.schedule.trials[2], "started", now + 5))
     ph = PhaseEstimates(tick=1, server_time_ns=now, participants=[1], x=[0.0], theta=[0.0], amp_pos=[1.0],
                         amp_neg=[1.0], fresh=[True], r_net=1.0, r_tot=1.0)
     rec.write("/phases", ph)

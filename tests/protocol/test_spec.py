@@ -113,6 +113,15 @@ def _edit(old: str, new: str) -> str:
            "  X: {graph: ring}"), 19, "conditions.X", "no block uses it"),
     (_edit("timing: {trial_s: 2,", "timing: {trial_s: .inf,"), 5, "timing.trial_s", "finite"),
     (_edit("repeats: 2}", "repeats: 0}"), 21, "blocks[1].repeats", "greater than or equal to 1"),
+    # participant information fields
+    (_edit("seed: 1", "seed: 1\nparticipant_fields: [age, age]"), 5, "participant_fields", "unique"),
+    (_edit("seed: 1", "seed: 1\nparticipant_fields: [subject_code]"), 5, "participant_fields",
+     "always asked"),
+    (_edit("seed: 1", "seed: 1\nparticipant_fields: [hand edness]"), 5, "participant_fields[0]",
+     "pattern"),
+    # starting without the missing needs trials that go on without them
+    (_edit("rest_s: 0}", "rest_s: 0, on_wait_timeout: start}\nparticipant_loss: abort"), 5,
+     "timing.on_wait_timeout", "participant_loss: continue"),
 ])
 def test_each_kind_of_mistake_is_named(text, line, path, reason):
     e = _err(text)
