@@ -23,12 +23,20 @@ Times: ``log_time_ns`` is the wall clock (Unix epoch, ns) when the message was r
 Thread safety: all methods take one re-entrant lock; writing from Zenoh callbacks, the tick thread
 and the runner at once is fine. A message that cannot be serialized is counted in
 ``errors`` and reported once per topic; it never stops the recording.
+
+Schemas hold: JSON has no NaN or infinity, and pydantic would write them as ``null`` where the
+channel's schema says ``number``. A message carrying a non-finite number is refused (counted in
+``errors`` and ``non_finite``, logged once per topic with the field) instead; a model says where a
+value may be absent (``float | None``). Models whose config sets ``ser_json_inf_nan="constants"``
+(every chronos_py wire and record model) are checked with one byte search of their JSON; others
+by walking their fields.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import threading
 import time
 from collections import Counter
@@ -50,6 +58,32 @@ SCHEMA_ENCODING = "jsonschema"
 def schema_name(model: type[BaseModel]) -> str:
     """The MCAP schema name of a model class: its dotted path ``package.module.Class``."""
     return f"{model.__module__}.{model.__qualname__}"
+
+
+def _non_finite_path(obj: object, path: str = "") -> str | None:
+    """The path (``"r_net"``, ``"x[3]"``) of the first non-finite float in ``obj``, or None."""
+    if isinstance(obj, float):
+        return None if math.isfinite(obj) else (path or "<message>")
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            p = _non_finite_path(v, f"{path}.{k}" if path else str(k))
+            if p is not None:
+                return p
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            p = _non_finite_path(v, f"{path}[{i}]")
+            if p is not None:
+                return p
+    return None
+
+
+def non_finite_field(message: BaseModel, data: bytes) -> str | None:
+    """The field of ``message`` (serialized as ``data``) holding NaN or infinity, or None."""
+    if message.model_config.get("ser_json_inf_nan") == "constants":
+        if b"NaN" not in data and b"Infinity" not in data:
+            return None
+        return _non_finite_path(json.loads(data))  # the tokens may also be text inside a string
+    return _non_finite_path(message.model_dump())
 
 
 def metadata_value(value: object) -> str:
@@ -94,6 +128,7 @@ class Recorder:
         self._sequence: Counter[str] = Counter()
         self.counts: Counter[str] = Counter()
         self.errors: Counter[str] = Counter()
+        self.non_finite: Counter[str] = Counter()
         self.flushes = 0
         self.closed = False
         self._stop = threading.Event()
@@ -139,8 +174,16 @@ class Recorder:
             publish_time_ns = log_time_ns
         try:
             data = message.model_dump_json().encode()
+            bad = non_finite_field(message, data)
         except Exception as exc:  # noqa: BLE001 - a bad message must not stop the recording
             self._error(topic, exc)
+            return False
+        if bad is not None:
+            self.non_finite[topic] += 1
+            self._error(topic, ValueError(
+                f"{type(message).__name__}.{bad} is not finite: JSON cannot hold it and the channel's "
+                f"schema has no null there (the model must type it 'float | None' and the writer pass "
+                f"None); the message is not written"))
             return False
         with self._lock:
             if self.closed:

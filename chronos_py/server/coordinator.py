@@ -1015,7 +1015,8 @@ class Coordinator:
             self._sink.put(keys.TOPIC_PHASES, PhaseEstimates.model_construct(
                 v=1, tick=k, server_time_ns=now, trial_index=trial_index, state=state, participants=pids,
                 x=self._x.tolist(), theta=est.theta.tolist(), amp_pos=est.amp_p_pos.tolist(),
-                amp_neg=est.amp_p_neg.tolist(), fresh=active.tolist(), r_net=r_net, r_tot=r_tot), now)
+                amp_neg=est.amp_p_neg.tolist(), fresh=active.tolist(),
+                r_net=None if math.isnan(r_net) else r_net, r_tot=None if math.isnan(r_tot) else r_tot), now)
         if shown is not None:  # the avatar as this tick's views showed it
             self._sink.put(keys.TOPIC_AVATAR, AvatarState(
                 tick=k, server_time_ns=now, kind=host.kind, theta=shown.theta,

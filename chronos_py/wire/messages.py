@@ -37,7 +37,10 @@ Device = Literal["mouse", "keyboard", "leap", "file", "synthetic", "other"]
 class WireModel(BaseModel):
     """Base of every message: frozen, strict, no unknown fields, finite numbers only."""
 
-    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False)
+    # a non-finite number that slipped past validation (model_construct) is written as the invalid
+    # JSON token NaN / Infinity, never as a null the schema does not allow
+    model_config = ConfigDict(frozen=True, extra="forbid", strict=True, allow_inf_nan=False,
+                              ser_json_inf_nan="constants")
 
 
 # --------------------------------------------------------------------------- client -> server

@@ -1,7 +1,11 @@
 """Server-side record messages: not sent to clients, passed to the recording sink.
 
 Same conventions as :mod:`chronos_py.wire.messages` (frozen, extra="forbid", integer-ns times,
-radians in (-pi, pi], rad/s). Arrays are JSON lists ordered like ``participants``.
+radians in (-pi, pi], rad/s). Arrays are JSON lists ordered like ``participants``. A value that
+may be undefined is typed ``float | None`` (JSON ``null``, and ``number | null`` in the schema);
+a non-finite float is serialized as the JSON-invalid token ``NaN``/``Infinity`` rather than as a
+silent ``null``, so the recorder refuses it (:class:`chronos_py.recording.Recorder`) instead of
+writing a value its schema does not allow.
 """
 
 from __future__ import annotations
@@ -14,7 +18,7 @@ from .messages import PROTOCOL_VERSION, TrialState
 
 
 class RecordModel(BaseModel):
-    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=True)
+    model_config = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=True, ser_json_inf_nan="constants")
 
 
 class PhaseEstimates(RecordModel):
@@ -31,9 +35,11 @@ class PhaseEstimates(RecordModel):
     amp_pos: list[float] = Field(description="A^{p>0} amplitude estimate")
     amp_neg: list[float] = Field(description="A^{p<0} amplitude estimate")
     fresh: list[bool] = Field(description="a new sample arrived since the previous tick")
-    r_net: float = Field(description="order parameter over the trial's live network humans (the "
-                                     "participant the avatar replaces excluded) at this tick")
-    r_tot: float = Field(description="order parameter over humans and avatar at this tick")
+    r_net: float | None = Field(description="order parameter over the trial's live network humans (the "
+                                            "participant the avatar replaces excluded) at this tick; "
+                                            "null when there is none (waiting, no trial set up)")
+    r_tot: float | None = Field(description="order parameter over humans and avatar at this tick; null "
+                                            "when r_net is")
 
 
 class AvatarState(RecordModel):

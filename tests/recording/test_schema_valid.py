@@ -1,0 +1,150 @@
+"""A demo session's recording validates against its own schemas: every message of every channel
+against its channel's JSON schema (the ``jsonschema`` library, as schema-driven MCAP tools read a
+file), the file read with CRC validation on. The session is the real one: ``chronos-server
+--protocol demo.yaml --synthetic 5`` over Zenoh on loopback, with shorter trials."""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import jsonschema
+import pytest
+from mcap.reader import make_reader
+
+from chronos_py.recording import Recorder, RecordingReader
+from chronos_py.resources import data_dir
+from chronos_py.wire.records import PhaseEstimates
+
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture(scope="module")
+def demo_session_file(tmp_path_factory) -> Path:
+    """demo.yaml (bundled policies) with 1.5 s trials, recorded by the real server."""
+    tmp = tmp_path_factory.mktemp("demo_schema")
+    text = (data_dir("protocols") / "demo.yaml").read_text()
+    for k, v in {"trial_s": 1.5, "countdown_s": 0.5, "rest_s": 0.25}.items():
+        text, n = re.subn(rf"(\n\s*{k}:) [0-9.]+", rf"\1 {v}", text)
+        assert n == 1, k
+    proto = tmp / "demo_short.yaml"
+    proto.write_text(text.replace("file: ca_dqn.pt", f"file: {data_dir('policies') / 'ca_dqn.pt'}"))
+    proc = subprocess.Popen([str(BIN / "chronos-server"), "--protocol", str(proto), "--synthetic", "5",
+                             "--listen", "tcp/127.0.0.1:0", "--no-multicast-scouting",
+                             "--record", str(tmp / "rec")],
+                            cwd=tmp, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        out, _ = proc.communicate(timeout=150)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+        pytest.fail(f"demo session did not finish:\n{out[-3000:]}")
+    assert proc.returncode == 0, out[-3000:]
+    paths = re.findall(r"^recording: (.+\.mcap)$", out, re.M)
+    assert paths, out[-2000:]
+    return Path(paths[-1])
+
+
+def validate_file(path: Path) -> tuple[Counter, Counter, dict]:
+    """(messages per topic, invalid messages per topic, first error per topic), CRCs checked."""
+    total, invalid, first = Counter(), Counter(), {}
+    validators: dict[int, jsonschema.Draft202012Validator] = {}
+    with open(path, "rb") as f:
+        reader = make_reader(f, validate_crcs=True)
+        for schema, channel, message in reader.iter_messages():
+            assert schema is not None and schema.encoding == "jsonschema", channel.topic
+            assert channel.message_encoding == "json", channel.topic
+            v = validators.get(schema.id)
+            if v is None:
+                s = json.loads(schema.data)
+                jsonschema.Draft202012Validator.check_schema(s)
+                v = validators[schema.id] = jsonschema.Draft202012Validator(s)
+            total[channel.topic] += 1
+            # strict JSON: a NaN / Infinity token is not JSON at all
+            obj = json.loads(message.data, parse_constant=lambda c: pytest.fail(f"{c} on {channel.topic}"))
+            err = next(v.iter_errors(obj), None)
+            if err is not None:
+                invalid[channel.topic] += 1
+                first.setdefault(channel.topic, f"{err.json_path}: {err.message[:200]}")
+    return total, invalid, first
+
+
+@pytest.mark.integration
+@pytest.mark.slow
+def test_demo_recording_every_message_valid_against_its_channel_schema(demo_session_file):
+    total, invalid, first = validate_file(demo_session_file)
+    assert not invalid, first
+    # the demo's channels, each with messages (the waiting /phases with null r_net among them)
+    for topic in ("/hand", "/view", "/phases", "/avatar", "/control", "/state", "/trial", "/session",
+                  "/questionnaire", "/prompt", "/answer", "/ack", "/admission", "/presence",
+                  "/slots", "/trial_config", "/latency", "/tick_stats", "/solo_frequency"):
+        assert total[topic] > 0, topic
+    phases = [m.message for m in RecordingReader(demo_session_file).messages(["/phases"])]
+    undefined = [p for p in phases if p.r_net is None]  # before the first trial is set up
+    assert undefined and all(p.state == "waiting" and p.r_tot is None for p in undefined)
+    assert all(p.r_net is not None and 0 <= p.r_net <= 1 for p in phases if p.state == "trial")
+    with open(demo_session_file, "rb") as f:  # the summary agrees with what was read
+        assert make_reader(f, validate_crcs=True).get_summary().statistics.message_count == sum(total.values())
+    print(f"{sum(total.values())} messages on {len(total)} channels, all valid")
+
+
+def _phases(r_net: float | None) -> PhaseEstimates:
+    return PhaseEstimates.model_construct(v=1, tick=3, server_time_ns=1, trial_index=None, state="waiting",
+                                          participants=[1], x=[0.5], theta=[0.1], amp_pos=[1.0],
+                                          amp_neg=[1.0], fresh=[True], r_net=r_net, r_tot=r_net)
+
+
+def test_recorder_refuses_non_finite_instead_of_writing_null(caplog):
+    """NaN where the schema says number is refused (counted, logged with the field), not written
+    as null; None where the model allows it is written as null and validates."""
+    buf = io.BytesIO()
+    with Recorder(buf, flush_interval_s=0) as rec:
+        assert rec.write("/phases", _phases(None))
+        assert not rec.write("/phases", _phases(math.nan))
+        assert not rec.write("/phases", _phases(math.inf))
+        bad_x = _phases(0.5).model_copy(update={"x": [math.nan]})
+        assert not rec.write("/phases", bad_x)
+        assert rec.write("/phases", _phases(0.5))
+    assert rec.counts["/phases"] == 2 and rec.non_finite["/phases"] == 3 and rec.errors["/phases"] == 3
+    assert "PhaseEstimates.r_net is not finite" in caplog.text
+    with io.BytesIO(buf.getvalue()) as f:
+        reader = make_reader(f, validate_crcs=True)
+        msgs = [(json.loads(s.data), json.loads(m.data)) for s, _, m in reader.iter_messages()]
+    assert [m["r_net"] for _, m in msgs] == [None, 0.5]
+    for schema, m in msgs:
+        jsonschema.validate(m, schema)
+
+
+def test_recorder_checks_foreign_models_too():
+    """A model without the NaN-token serializer (a lab's own) is checked field by field."""
+    from pydantic import BaseModel
+
+    class Lab(BaseModel):
+        values: list[float]
+
+    buf = io.BytesIO()
+    with Recorder(buf, flush_interval_s=0) as rec:
+        assert rec.write("/lab", Lab(values=[1.0, 2.0]))
+        assert not rec.write("/lab", Lab(values=[1.0, math.nan]))
+    assert rec.non_finite["/lab"] == 1 and rec.counts["/lab"] == 1
+
+
+def test_text_that_mentions_nan_is_written():
+    """The tokens inside a string are text, not numbers."""
+    from chronos_py.wire.records import RejectedInput
+
+    buf = io.BytesIO()
+    with Recorder(buf, flush_interval_s=0) as rec:
+        assert rec.write("/rejected", RejectedInput(server_time_ns=1, key="k", kind="non_finite",
+                                                     detail="x is NaN", payload='{"x":NaN,"y":Infinity}',
+                                                     count=1))
+    assert rec.counts["/rejected"] == 1 and not rec.errors
