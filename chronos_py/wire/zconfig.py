@@ -1,8 +1,22 @@
 """Zenoh configuration from Zenoh's standard command-line flags.
 
 The flags are those of the Zenoh examples and ``zenohd``: ``-m/--mode``, ``-e/--connect``,
-``-l/--listen``, ``-c/--config FILE``, ``--cfg KEY:VALUE`` (JSON5 value), and
-``--no-multicast-scouting``. :func:`free_tcp_port` resolves ``tcp/HOST:0`` to a real free port
+``-l/--listen``, ``-c/--config FILE``, ``--cfg KEY:VALUE`` (JSON5 value); and two chronos
+defaults that differ from Zenoh's, for every chronos process (server, client, synthetic humans):
+
+* **multicast scouting off** (``--multicast-scouting`` opts in): with it on, a process finds and
+  joins any Zenoh router or peer on the LAN, so two sessions on one network would mix;
+  chronos processes use explicit endpoints.
+* **a maximum message size** of :data:`MAX_MESSAGE_SIZE` bytes (``--max-message-size``; Zenoh's
+  own default is 1 GiB): a larger message is dropped by the receiving Zenoh transport before it
+  is reassembled, so it costs at most this much memory and never reaches the application; the
+  session goes on. The largest legitimate chronos message, a View of 1000 balls, is ~27 KB.
+  **Shared memory is off** for the same reason: between two processes of one host that both
+  have it on, Zenoh passes a payload above 3 KB as a shared-memory reference, which the size
+  limit does not see (``--cfg transport/shared_memory/enabled:true`` turns it back on).
+
+A value set in the ``--config`` file wins over the first two defaults; an explicit flag and ``--cfg``
+entries win over the file. :func:`free_tcp_port` resolves ``tcp/HOST:0`` to a real free port
 (Zenoh does not report the port it bound), so the caller can pass the real endpoint on.
 """
 
@@ -15,6 +29,15 @@ import socket
 from typing import Sequence
 
 import zenoh
+
+from .codec import MAX_PAYLOAD_BYTES
+
+#: default ``transport/link/rx/max_message_size`` (bytes): the codec's own payload limit
+MAX_MESSAGE_SIZE = MAX_PAYLOAD_BYTES
+_ZENOH_DEFAULT_MAX_MESSAGE_SIZE = 1 << 30
+KEY_MULTICAST = "scouting/multicast/enabled"
+KEY_MAX_MESSAGE_SIZE = "transport/link/rx/max_message_size"
+KEY_SHARED_MEMORY = "transport/shared_memory/enabled"
 
 
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client",
@@ -32,10 +55,26 @@ def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client"
     g.add_argument("-c", "--config", default=None, metavar="FILE", help="zenoh JSON5 config file")
     g.add_argument("--cfg", action="append", default=[], metavar="KEY:VALUE",
                    help="zenoh config entry, e.g. --cfg 'transport/shared_memory/enabled:false'")
+    g.add_argument("--multicast-scouting", action="store_true",
+                   help="turn Zenoh's multicast scouting on (off by default: with it on, this process "
+                        "joins any Zenoh router on the LAN, and sessions on one network mix)")
     g.add_argument("--no-multicast-scouting", action="store_true",
-                   help="disable multicast scouting (use explicit endpoints)")
+                   help="multicast scouting off (the default; accepted for scripts that pass it)")
+    g.add_argument("--max-message-size", type=_positive_int, default=None, metavar="BYTES",
+                   help=f"largest Zenoh message this process accepts; larger ones are dropped by the "
+                        f"transport before they reach the application (default {MAX_MESSAGE_SIZE})")
     parser.set_defaults(_zenoh_default_mode=default_mode, _zenoh_default_listen=list(default_listen),
                         _zenoh_default_connect=list(default_connect))
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of bytes") from None
+    if v < 1024:
+        raise argparse.ArgumentTypeError(f"{v} bytes is too small (at least 1024)")
+    return v
 
 
 def free_tcp_port(host: str = "127.0.0.1") -> int:
@@ -61,18 +100,37 @@ def resolve_port0(endpoints: Sequence[str]) -> list[str]:
     return out
 
 
+def _get(cfg: zenoh.Config, key: str):
+    try:
+        return json.loads(cfg.get_json(key))
+    except Exception:  # noqa: BLE001 - zenoh raises ZError for an unknown key
+        return None
+
+
 def make_config(mode: str = "client", listen: Sequence[str] = (), connect: Sequence[str] = (),
                 config_file: str | None = None, entries: Sequence[str] = (),
-                multicast_scouting: bool = True) -> zenoh.Config:
-    """Build a ``zenoh.Config``; ``entries`` are ``KEY:VALUE`` strings (JSON5 values)."""
+                multicast_scouting: bool | None = None,
+                max_message_size: int | None = None) -> zenoh.Config:
+    """Build a ``zenoh.Config``; ``entries`` are ``KEY:VALUE`` strings (JSON5 values).
+
+    ``multicast_scouting``: True/False sets it; None (default) turns it off unless
+    ``config_file`` sets it. ``max_message_size``: bytes; None (default) is
+    :data:`MAX_MESSAGE_SIZE` unless ``config_file`` sets another value. Shared memory is turned
+    off (``entries`` may turn it on again).
+    """
     cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
     if listen:
         cfg.insert_json5("listen/endpoints", json.dumps(list(listen)))
     if connect:
         cfg.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    if not multicast_scouting:
-        cfg.insert_json5("scouting/multicast/enabled", "false")
+    if multicast_scouting is not None or _get(cfg, KEY_MULTICAST) is None:
+        cfg.insert_json5(KEY_MULTICAST, json.dumps(bool(multicast_scouting)))
+    if max_message_size is not None:
+        cfg.insert_json5(KEY_MAX_MESSAGE_SIZE, str(int(max_message_size)))
+    elif _get(cfg, KEY_MAX_MESSAGE_SIZE) in (None, _ZENOH_DEFAULT_MAX_MESSAGE_SIZE):
+        cfg.insert_json5(KEY_MAX_MESSAGE_SIZE, str(MAX_MESSAGE_SIZE))
+    cfg.insert_json5(KEY_SHARED_MEMORY, "false")
     for e in entries:
         if ":" not in e:
             raise ValueError(f"--cfg {e!r}: expected KEY:VALUE")
@@ -104,8 +162,11 @@ def config_from_args(args: argparse.Namespace) -> tuple[zenoh.Config, list[str],
         if mode == "router" and args.connect and not args.listen:
             mode = "client"  # join the existing router mesh; do not open a router of our own
     args.mode = mode
+    if getattr(args, "multicast_scouting", False) and getattr(args, "no_multicast_scouting", False):
+        raise ValueError("--multicast-scouting and --no-multicast-scouting contradict each other")
     cfg = make_config(mode, listen, connect, args.config, args.cfg,
-                      multicast_scouting=not args.no_multicast_scouting)
+                      multicast_scouting=True if getattr(args, "multicast_scouting", False) else None,
+                      max_message_size=getattr(args, "max_message_size", None))
     return cfg, listen, connect
 
 
