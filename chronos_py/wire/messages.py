@@ -6,7 +6,9 @@ nanoseconds, advanced monotonically from the server's start), ``client_time_ns``
 client's own clock (any epoch; the server measures each client's offset, see ``ClockPing``).
 Positions are horizontal screen coordinates in ``[-X_LIMIT, X_LIMIT]`` (= [-5, 5], the original
 Chronos mapping of the hand). Models are strict (no type coercion: ``"1"`` is not an int), reject
-unknown fields (``extra="forbid"``) and non-finite numbers. ``Model.model_json_schema()`` gives the
+unknown fields (``extra="forbid"``) and non-finite numbers. A float field accepts a JSON integer
+(``2`` for 2.0, as JavaScript writes it); an integer field accepts only an integral JSON number
+without a fraction (``5.0`` is refused). ``Model.model_json_schema()`` gives the
 JSON schema (used for the MCAP channels and ``docs/wire-protocol.md``).
 
 Key expressions for each message are in :mod:`chronos_py.wire.keys`.
@@ -159,11 +161,17 @@ class QuestionnairePrompt(WireModel):
 
 
 class AnswerAck(WireModel):
-    """The server's acknowledgement of a :class:`QuestionnaireAnswer`, on ``ack/<pid>``."""
+    """The server's acknowledgement of a :class:`QuestionnaireAnswer`, on ``ack/<pid>``.
+
+    ``choice`` echoes the answer's choice this acknowledges (so a client that changed its answer
+    knows which one an ack is about). ``accepted: false`` comes with a ``reason``.
+    """
 
     v: Version = PROTOCOL_VERSION
     participant: ParticipantId
     question_id: str = Field(min_length=1, max_length=128)
+    choice: int | None = Field(default=None, ge=0, le=1000,
+                               description="the choice of the answer acknowledged (null: not echoed)")
     accepted: bool
     reason: str | None = Field(default=None, max_length=500)
     server_time_ns: TimeNs
@@ -196,7 +204,10 @@ class Admission(WireModel):
 
     ``accepted``: you are in. ``unknown_participant``: the number is not in this session's roster.
     ``taken``: another client already plays this number. ``late_join``: you are in from the next
-    trial (a trial is running).
+    trial (a trial is running). Every client that claims the number receives what is sent on
+    ``status/<pid>``: ``instance`` says which client a status is about (``taken``: the refused
+    one; ``accepted`` / ``late_join``: the one admitted, once its first hand sample has arrived),
+    and a status whose ``instance`` is set and is not yours is about another client.
     """
 
     v: Version = PROTOCOL_VERSION
@@ -204,7 +215,9 @@ class Admission(WireModel):
     status: Literal["accepted", "unknown_participant", "taken", "late_join"]
     message: str | None = Field(default=None, max_length=500)
     instance: int | None = Field(default=None, ge=1, le=2**53 - 1,
-                                 description="the client instance this is about (None: whoever holds pid)")
+                                 description="the client instance this is about (taken: the one refused; "
+                                             "accepted, late_join: the one admitted); null: whoever holds "
+                                             "the pid (before its first hand sample)")
     server_time_ns: TimeNs
 
 
