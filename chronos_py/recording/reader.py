@@ -13,8 +13,8 @@ complete chunk; ``truncated`` then says so and ``truncation_reason`` why.
 
 Typing: each channel's schema name is the dotted class path of the model that wrote it
 (``chronos_py.…``). With ``typed=True`` (default) messages are validated into that model when it
-is importable (or passed in ``models``); NaN/inf, which JSON writes as null, read back as NaN
-for float fields; when it is not (another version, a lab's own model) or a message fails validation,
+is importable (or passed in ``models``); a null where the model wants a float (files written
+before the recorder refused non-finite numbers) reads back as NaN; when it is not (another version, a lab's own model) or a message fails validation,
 the plain dict is returned and the failure counted in ``decode_errors`` — nothing is dropped.
 """
 

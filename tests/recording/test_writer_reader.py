@@ -159,7 +159,13 @@ def test_existing_file_is_not_overwritten(tmp_path):
     assert p.read_bytes() == b"keep"
 
 
-def test_nan_written_as_null_reads_back_as_nan():
+def test_nan_is_refused_and_a_legacy_null_reads_back_as_nan():
+    """The recorder refuses a non-finite number (its schema says number, JSON has no NaN); a file
+    written before that rule, with null there, still reads back as NaN."""
+    from mcap.writer import Writer
+
+    from chronos_py.recording.writer import schema_name
+
     class Est(BaseModel):
         model_config = ConfigDict(allow_inf_nan=True)
         r: float
@@ -167,10 +173,17 @@ def test_nan_written_as_null_reads_back_as_nan():
 
     buf = io.BytesIO()
     with Recorder(buf, flush_interval_s=0) as rec:
-        rec.write("/e", Est(r=float("nan"), theta=[1.0, float("inf")]))
-    raw = next(iter(RecordingReader(io.BytesIO(buf.getvalue()), typed=False).messages()))
-    assert raw.message == {"r": None, "theta": [1.0, None]}  # standard JSON for Foxglove
-    r = RecordingReader(io.BytesIO(buf.getvalue()), models=[Est])
+        assert not rec.write("/e", Est(r=float("nan"), theta=[1.0, 2.0]))
+        assert not rec.write("/e", Est(r=1.0, theta=[1.0, float("inf")]))
+    assert rec.non_finite["/e"] == 2 and rec.counts["/e"] == 0
+    legacy = io.BytesIO()  # what older recorders wrote: pydantic's null for NaN / inf
+    w = Writer(legacy)
+    w.start()
+    sid = w.register_schema(schema_name(Est), "jsonschema", json.dumps(Est.model_json_schema()).encode())
+    cid = w.register_channel("/e", "json", sid)
+    w.add_message(cid, 1, b'{"r":null,"theta":[1.0,null]}', 1)
+    w.finish()
+    r = RecordingReader(io.BytesIO(legacy.getvalue()), models=[Est])
     (m,) = list(r.messages())
     assert isinstance(m.message, Est) and math.isnan(m.message.r) and math.isnan(m.message.theta[1])
     assert not r.decode_errors
