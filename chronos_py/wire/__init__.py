@@ -1,6 +1,7 @@
 """The wire protocol: pydantic messages (:mod:`.messages`), server records (:mod:`.records`),
-key expressions (:mod:`.keys`), JSON codec (:mod:`.codec`) and Zenoh config from flags
-(:mod:`.zconfig`, imports zenoh; import it explicitly)."""
+key expressions (:mod:`.keys`), JSON codec (:mod:`.codec`), the messages' JSON Schema files
+(:mod:`.schemas`) and Zenoh config from flags (:mod:`.zconfig`, imports zenoh; import it
+explicitly)."""
 
 from .codec import DECODE_KINDS, WireError, decode, encode
 from .messages import (PROTOCOL_VERSION, Admission, TRIAL_STATES, WIRE_MODELS, X_LIMIT, AnswerAck, BallSlot,

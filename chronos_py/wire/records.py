@@ -37,7 +37,8 @@ class PhaseEstimates(RecordModel):
     fresh: list[bool] = Field(description="a new sample arrived since the previous tick")
     r_net: float | None = Field(description="order parameter over the trial's live network humans (the "
                                             "participant the avatar replaces excluded) at this tick; "
-                                            "null when there is none (waiting, no trial set up)")
+                                            "null while no trial is set up (before the first, "
+                                            "after the end)")
     r_tot: float | None = Field(description="order parameter over humans and avatar at this tick; null "
                                             "when r_net is")
 

@@ -83,14 +83,14 @@ def validate_file(path: Path) -> tuple[Counter, Counter, dict]:
 def test_demo_recording_every_message_valid_against_its_channel_schema(demo_session_file):
     total, invalid, first = validate_file(demo_session_file)
     assert not invalid, first
-    # the demo's channels, each with messages (the waiting /phases with null r_net among them)
+    # the demo's channels, each with messages (/phases with null r_net among them)
     for topic in ("/hand", "/view", "/phases", "/avatar", "/control", "/state", "/trial", "/session",
                   "/questionnaire", "/prompt", "/answer", "/ack", "/admission", "/presence",
                   "/slots", "/trial_config", "/latency", "/tick_stats", "/solo_frequency"):
         assert total[topic] > 0, topic
     phases = [m.message for m in RecordingReader(demo_session_file).messages(["/phases"])]
-    undefined = [p for p in phases if p.r_net is None]  # before the first trial is set up
-    assert undefined and all(p.state == "waiting" and p.r_tot is None for p in undefined)
+    undefined = [p for p in phases if p.r_net is None]  # before the first trial's set-up, after the end
+    assert undefined and all(p.state in ("waiting", "end") and p.r_tot is None for p in undefined)
     assert all(p.r_net is not None and 0 <= p.r_net <= 1 for p in phases if p.state == "trial")
     with open(demo_session_file, "rb") as f:  # the summary agrees with what was read
         assert make_reader(f, validate_crcs=True).get_summary().statistics.message_count == sum(total.values())

@@ -93,3 +93,12 @@ def test_integer_fields_refuse_a_fraction():
         decode(b'{"v":1,"participant":3,"seq":0,"client_time_ns":5.5,"x":2}', HandSample)
     with pytest.raises(WireError, match="seq"):
         decode(b'{"v":1,"participant":3,"seq":1.0,"client_time_ns":5,"x":2}', HandSample)
+
+
+def test_the_new_fields_are_optional_for_older_servers():
+    """AnswerAck without choice and Admission without instance still decode (defaults null)."""
+    ack = decode(b'{"v":1,"participant":3,"question_id":"q","accepted":true,"reason":null,'
+                 b'"server_time_ns":1}', AnswerAck)
+    assert ack.choice is None
+    adm = decode(b'{"v":1,"participant":3,"status":"accepted","server_time_ns":1}', Admission)
+    assert adm.instance is None
