@@ -11,11 +11,13 @@ defaults that differ from Zenoh's, for every chronos process (server, client, sy
   own default is 1 GiB): a larger message is dropped by the receiving Zenoh transport before it
   is reassembled, so it costs at most this much memory and never reaches the application; the
   session goes on. The largest legitimate chronos message, a View of 1000 balls, is ~27 KB.
-  **Shared memory is off** for the same reason: between two processes of one host that both
-  have it on, Zenoh passes a payload above 3 KB as a shared-memory reference, which the size
-  limit does not see (``--cfg transport/shared_memory/enabled:true`` turns it back on).
+  The limit holds on every network link. Zenoh's shared memory (on by default, kept: it makes
+  the server's puts to local processes about 3x faster) passes a payload above 3 KB between two
+  processes *of one host* as a reference the limit does not see; such a payload (at most the
+  16 MiB pool) still meets the codec's own 64 KiB check. A server that hosts untrusted local
+  processes turns it off: ``--cfg transport/shared_memory/enabled:false``.
 
-A value set in the ``--config`` file wins over the first two defaults; an explicit flag and ``--cfg``
+A value set in the ``--config`` file wins over these defaults; an explicit flag and ``--cfg``
 entries win over the file. :func:`free_tcp_port` resolves ``tcp/HOST:0`` to a real free port
 (Zenoh does not report the port it bound), so the caller can pass the real endpoint on.
 """
@@ -37,7 +39,6 @@ MAX_MESSAGE_SIZE = MAX_PAYLOAD_BYTES
 _ZENOH_DEFAULT_MAX_MESSAGE_SIZE = 1 << 30
 KEY_MULTICAST = "scouting/multicast/enabled"
 KEY_MAX_MESSAGE_SIZE = "transport/link/rx/max_message_size"
-KEY_SHARED_MEMORY = "transport/shared_memory/enabled"
 
 
 def add_zenoh_args(parser: argparse.ArgumentParser, default_mode: str = "client",
@@ -115,8 +116,7 @@ def make_config(mode: str = "client", listen: Sequence[str] = (), connect: Seque
 
     ``multicast_scouting``: True/False sets it; None (default) turns it off unless
     ``config_file`` sets it. ``max_message_size``: bytes; None (default) is
-    :data:`MAX_MESSAGE_SIZE` unless ``config_file`` sets another value. Shared memory is turned
-    off (``entries`` may turn it on again).
+    :data:`MAX_MESSAGE_SIZE` unless ``config_file`` sets another value.
     """
     cfg = zenoh.Config.from_file(config_file) if config_file else zenoh.Config()
     cfg.insert_json5("mode", json.dumps(mode))
@@ -130,7 +130,6 @@ def make_config(mode: str = "client", listen: Sequence[str] = (), connect: Seque
         cfg.insert_json5(KEY_MAX_MESSAGE_SIZE, str(int(max_message_size)))
     elif _get(cfg, KEY_MAX_MESSAGE_SIZE) in (None, _ZENOH_DEFAULT_MAX_MESSAGE_SIZE):
         cfg.insert_json5(KEY_MAX_MESSAGE_SIZE, str(MAX_MESSAGE_SIZE))
-    cfg.insert_json5(KEY_SHARED_MEMORY, "false")
     for e in entries:
         if ":" not in e:
             raise ValueError(f"--cfg {e!r}: expected KEY:VALUE")

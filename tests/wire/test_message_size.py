@@ -1,8 +1,11 @@
 """The maximum message size over real Zenoh on loopback: an oversized put on a participant's own
 hand key is dropped by the server's Zenoh transport before reassembly and never reaches the
-coordinator's handlers (no rejection counted, nothing recorded); the session goes on. The
-participant here is a process of the same host with Zenoh's shared memory on (its default), the
-way a payload could otherwise pass the limit as a shared-memory reference."""
+coordinator's handlers (no rejection counted, nothing recorded); the session goes on.
+
+The participant here has Zenoh's shared memory off, as every participant on another computer
+(shared memory only works within one host). A process on the server's own host with shared
+memory on passes a payload above 3 KB as a reference the transport limit does not see: the
+second test pins what happens then (the codec's own size check refuses it, counted)."""
 
 from __future__ import annotations
 
@@ -15,11 +18,14 @@ import zenoh
 
 from chronos_py.server import Coordinator
 from chronos_py.wire import HandSample, encode, keys
+from chronos_py.wire.codec import MAX_PAYLOAD_BYTES
 from chronos_py.wire.zconfig import MAX_MESSAGE_SIZE, free_tcp_port, make_config
 
 pytestmark = pytest.mark.integration
 
 S, PID = "msz", 1
+SHM_OFF = "transport/shared_memory/enabled:false"
+SHM_ON = "transport/shared_memory/enabled:true"
 
 
 class ListSink:
@@ -45,50 +51,89 @@ def oversized(n: int) -> bytes:
     return head + b"a" * (n - len(head) - 2) + b'"}'
 
 
-def test_oversized_put_never_reaches_the_handlers_and_the_session_goes_on():
+class Participant:
+    """A raw participant on its own hand key: presence token, hand publisher, view counter."""
+
+    def __init__(self, z: zenoh.Session):
+        self.views = []
+        self.sub = z.declare_subscriber(keys.view(S, PID), lambda s: self.views.append(1))
+        self.token = z.liveliness().declare_token(keys.presence(S, PID))
+        self.pub = z.declare_publisher(keys.hand(S, PID))
+        self.seq = 0
+
+    def send(self, n: int) -> None:
+        for _ in range(n):
+            self.pub.put(encode(HandSample(participant=PID, seq=self.seq, client_time_ns=time.monotonic_ns(),
+                                           x=0.5, device="file", instance=77)))
+            self.seq += 1
+            time.sleep(0.025)
+
+    def close(self) -> None:
+        self.token.undeclare()
+        self.sub.undeclare()
+
+
+def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
+    """Join, send 10 samples, put ``payloads``, send 10 more; returns the
+    coordinator's stats, the recorded /hand seqs and /rejected records, and views seen after."""
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     sink = ListSink()
-    # the server with the chronos defaults; the participant with Zenoh's shared memory on
-    intruder = make_config("client", connect=[ep], entries=["transport/shared_memory/enabled:true"])
     with Coordinator(session=S, zenoh_config=make_config("router", [ep]), sink=sink, roster={PID}) as coord, \
-            zenoh.open(intruder) as z:
-        views = []
-        sub = z.declare_subscriber(keys.view(S, PID), lambda s: views.append(len(s.payload.to_bytes())))
-        token = z.liveliness().declare_token(keys.presence(S, PID))
-        pub = z.declare_publisher(keys.hand(S, PID))
-        seq = 0
+            zenoh.open(make_config("client", connect=[ep], entries=participant_entries)) as z:
+        p = Participant(z)
+        try:
+            assert wait_for(lambda: coord.present() == {PID})
+            time.sleep(1.0)  # long enough for shared memory to be set up where it is on
+            p.send(10)
+            assert wait_for(lambda: coord.stats()["accepted"] == 10)
+            for b in payloads:
+                p.pub.put(b)
+            p.send(10)  # behind the oversized ones, on the same link
+            assert wait_for(lambda: coord.stats()["accepted"] == 20), coord.stats()
+            time.sleep(0.5)
+            n_views = len(p.views)
+            assert wait_for(lambda: len(p.views) > n_views + 10)  # views keep coming
+            with sink.lock:
+                return (coord.stats(), [m.seq for m in sink.by_topic["/hand"]],
+                        [(m.kind, len(m.payload)) for m in sink.by_topic["/rejected"]])
+        finally:
+            p.close()
 
-        def send(n):
-            nonlocal seq
-            for _ in range(n):
-                pub.put(encode(HandSample(participant=PID, seq=seq, client_time_ns=time.monotonic_ns(),
-                                          x=0.5, device="file", instance=77)))
-                seq += 1
-                time.sleep(0.025)
 
-        assert wait_for(lambda: coord.present() == {PID})
-        time.sleep(1.0)  # long enough for shared memory to be set up, were it allowed
-        send(10)
-        assert wait_for(lambda: coord.stats()["accepted"] == 10)
-        # below the limit, garbage reaches the handler and is rejected there (counted, recorded)
-        pub.put(b"{" * (MAX_MESSAGE_SIZE // 2))
-        assert wait_for(lambda: coord.stats()["rejected"].get("malformed_json") == 1)
-        # above it: dropped by the transport, whatever its size
-        for n in (MAX_MESSAGE_SIZE + 4096, 1 << 20, 32 << 20):
-            pub.put(oversized(n))
-        send(10)  # behind the oversized ones, on the same link
-        assert wait_for(lambda: coord.stats()["accepted"] == 20)
-        time.sleep(0.5)
-        st = coord.stats()
-        assert st["rejected"] == {"malformed_json": 1}, st["rejected"]
-        assert st.get("ingest_errors", 0) == 0
-        with sink.lock:
-            assert len(sink.by_topic["/rejected"]) == 1
-            assert [m.seq for m in sink.by_topic["/hand"]] == list(range(20))
-        n_views = len(views)
-        assert n_views > 0 and wait_for(lambda: len(views) > n_views + 10)  # views keep coming
-        token.undeclare()
-        sub.undeclare()
+def test_oversized_put_never_reaches_the_handlers_and_the_session_goes_on():
+    stats, seqs, rejected = run([SHM_OFF], tuple(oversized(n) for n in (MAX_MESSAGE_SIZE + 4096, 1 << 20, 32 << 20)))
+    assert stats["rejected"] == {} and rejected == []
+    assert stats.get("ingest_errors", 0) == 0
+    assert seqs == list(range(20))
+
+
+def test_below_the_limit_garbage_reaches_the_handler_and_is_refused():
+    """The counting path above is live: a payload under the limit is seen and rejected."""
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    with Coordinator(session=S, zenoh_config=make_config("router", [ep]), sink=ListSink(), roster={PID}) as coord, \
+            zenoh.open(make_config("client", connect=[ep], entries=[SHM_OFF])) as z:
+        p = Participant(z)
+        try:
+            assert wait_for(lambda: coord.present() == {PID})
+            p.pub.put(b"{" * (MAX_MESSAGE_SIZE // 2))
+            assert wait_for(lambda: coord.stats()["rejected"] == {"malformed_json": 1})
+        finally:
+            p.close()
+
+
+def test_same_host_shared_memory_passes_the_transport_but_not_the_codec():
+    """Shared memory on both sides (Zenoh's default): a payload within the 16 MiB pool may arrive
+    as a reference (once Zenoh has set its shared memory up, which it does lazily) and is then
+    refused by the codec's size check, counted and recorded truncated to 512 bytes; one beyond
+    the pool goes over the link and is dropped there. Never accepted, either way."""
+    stats, seqs, rejected = run([SHM_ON], (b"{" * 8192, oversized(MAX_MESSAGE_SIZE + 4096), oversized(32 << 20)))
+    assert seqs == list(range(20))
+    # the 8 KB one (under the limit) is always seen; the oversized ones at most as "invalid"
+    assert stats["rejected"].get("malformed_json") == 1
+    assert set(stats["rejected"]) <= {"malformed_json", "invalid"}
+    assert stats["rejected"].get("invalid", 0) <= 1
+    assert all(n <= 512 for _, n in rejected)
+    assert MAX_PAYLOAD_BYTES == MAX_MESSAGE_SIZE
 
 
 def test_the_limit_is_configurable():
@@ -98,7 +143,7 @@ def test_the_limit_is_configurable():
         ep = f"tcp/127.0.0.1:{free_tcp_port()}"
         seen = []
         with zenoh.open(make_config("router", [ep], max_message_size=limit)) as r, \
-                zenoh.open(make_config("client", connect=[ep])) as c:
+                zenoh.open(make_config("client", connect=[ep], entries=[SHM_OFF])) as c:
             sub = r.declare_subscriber("chronos/msz/**", lambda s: seen.append(len(s.payload.to_bytes())))
             time.sleep(0.3)
             c.put("chronos/msz/x", b"x" * (128 * 1024))

@@ -7,7 +7,7 @@ import argparse
 
 import pytest
 
-from chronos_py.wire.zconfig import (KEY_MAX_MESSAGE_SIZE, KEY_MULTICAST, KEY_SHARED_MEMORY, MAX_MESSAGE_SIZE, _get,
+from chronos_py.wire.zconfig import (KEY_MAX_MESSAGE_SIZE, KEY_MULTICAST, MAX_MESSAGE_SIZE, _get,
                                      add_zenoh_args, config_from_args, make_config)
 
 
@@ -21,7 +21,6 @@ def test_defaults_scouting_off_and_message_size_bounded():
     cfg = make_config("router", ["tcp/127.0.0.1:7447"])
     assert _get(cfg, KEY_MULTICAST) is False
     assert _get(cfg, KEY_MAX_MESSAGE_SIZE) == MAX_MESSAGE_SIZE == 64 * 1024
-    assert _get(cfg, KEY_SHARED_MEMORY) is False  # it would carry payloads past the size limit
     cfg, _, _ = config_from_args(parse())
     assert _get(cfg, KEY_MULTICAST) is False and _get(cfg, KEY_MAX_MESSAGE_SIZE) == MAX_MESSAGE_SIZE
 
@@ -31,9 +30,8 @@ def test_flags_opt_in_and_override():
     assert _get(cfg, KEY_MULTICAST) is True and _get(cfg, KEY_MAX_MESSAGE_SIZE) == 131072
     cfg, _, _ = config_from_args(parse("--no-multicast-scouting"))  # the old flag: still accepted
     assert _get(cfg, KEY_MULTICAST) is False
-    cfg, _, _ = config_from_args(parse("--cfg", f"{KEY_MAX_MESSAGE_SIZE}:200000",
-                                       "--cfg", f"{KEY_SHARED_MEMORY}:true"))
-    assert _get(cfg, KEY_MAX_MESSAGE_SIZE) == 200000 and _get(cfg, KEY_SHARED_MEMORY) is True
+    cfg, _, _ = config_from_args(parse("--cfg", f"{KEY_MAX_MESSAGE_SIZE}:200000"))
+    assert _get(cfg, KEY_MAX_MESSAGE_SIZE) == 200000
     with pytest.raises(ValueError, match="contradict"):
         config_from_args(parse("--multicast-scouting", "--no-multicast-scouting"))
     with pytest.raises(SystemExit):
