@@ -28,8 +28,13 @@ BIN = Path(sys.executable).parent
 
 
 @pytest.fixture(scope="module")
-def demo_session_file(tmp_path_factory) -> Path:
-    """demo.yaml (bundled policies) with 1.5 s trials, recorded by the real server."""
+def demo_session_file(request, tmp_path_factory) -> Path:
+    """The shared demo recording (``demo_recording`` of tests/conftest.py) when there is one, else
+    demo.yaml (bundled policies) with 1.5 s trials, recorded here by the real server."""
+    try:
+        return Path(request.getfixturevalue("demo_recording"))
+    except pytest.FixtureLookupError:
+        pass
     tmp = tmp_path_factory.mktemp("demo_schema")
     text = (data_dir("protocols") / "demo.yaml").read_text()
     for k, v in {"trial_s": 1.5, "countdown_s": 0.5, "rest_s": 0.25}.items():
