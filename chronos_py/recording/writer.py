@@ -80,7 +80,8 @@ def _non_finite_path(obj: object, path: str = "") -> str | None:
 def non_finite_field(message: BaseModel, data: bytes) -> str | None:
     """The field of ``message`` (serialized as ``data``) holding NaN or infinity, or None."""
     if message.model_config.get("ser_json_inf_nan") == "constants":
-        if b"NaN" not in data and b"Infinity" not in data:
+        # one-byte searches first (memchr; most records hold no capital letter at all)
+        if (b"N" not in data or b"NaN" not in data) and (b"I" not in data or b"Infinity" not in data):
             return None
         return _non_finite_path(json.loads(data))  # the tokens may also be text inside a string
     return _non_finite_path(message.model_dump())
