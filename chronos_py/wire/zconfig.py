@@ -10,11 +10,11 @@ defaults that differ from Zenoh's, for every chronos process (server, client, sy
 * **a maximum message size** of :data:`MAX_MESSAGE_SIZE` bytes (``--max-message-size``; Zenoh's
   own default is 1 GiB): a larger message is dropped by the receiving Zenoh transport before it
   is reassembled, so it costs at most this much memory and never reaches the application; the
-  session goes on. The largest legitimate chronos message, a View of 1000 balls, is ~27 KB.
-  The limit holds on every network link. Zenoh's shared memory (on by default, kept: it makes
-  the server's puts to local processes about 3x faster) passes a payload above 3 KB between two
-  processes *of one host* as a reference the limit does not see; such a payload (at most the
-  16 MiB pool) still meets the codec's own 64 KiB check. A server that hosts untrusted local
+  session goes on. The largest legitimate chronos message, a View of 1000 balls, fits well
+  within it. The limit holds on every network link. Zenoh's shared memory (on by default, kept:
+  the server's puts to local processes are faster with it) passes a large payload between two
+  processes *of one host* as a reference the limit does not see; such a payload still meets the
+  codec's own payload check (:data:`chronos_py.wire.codec.MAX_PAYLOAD_BYTES`). A server that hosts untrusted local
   processes turns it off: ``--cfg transport/shared_memory/enabled:false``.
 
 A value set in the ``--config`` file wins over these defaults; an explicit flag and ``--cfg``
