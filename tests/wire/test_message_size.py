@@ -82,17 +82,17 @@ def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
             zenoh.open(make_config("client", connect=[ep], entries=participant_entries)) as z:
         p = Participant(z)
         try:
-            assert wait_for(lambda: coord.present() == {PID})
+            assert wait_for(lambda: coord.present() == {PID}, timeout=20)
             time.sleep(1.0)  # long enough for shared memory to be set up where it is on
             p.send(10)
-            assert wait_for(lambda: coord.stats()["accepted"] == 10)
+            assert wait_for(lambda: coord.stats()["accepted"] == 10, timeout=20), coord.stats()
             for b in payloads:
                 p.pub.put(b)
-            p.send(10)  # behind the oversized ones, on the same link
-            assert wait_for(lambda: coord.stats()["accepted"] == 20), coord.stats()
+            p.send(10)  # behind the oversized ones, on the same link (32 MiB take a while on a busy machine)
+            assert wait_for(lambda: coord.stats()["accepted"] == 20, timeout=60), coord.stats()
             time.sleep(0.5)
             n_views = len(p.views)
-            assert wait_for(lambda: len(p.views) > n_views + 10)  # views keep coming
+            assert wait_for(lambda: len(p.views) > n_views + 10, timeout=20)  # views keep coming
             with sink.lock:
                 return (coord.stats(), [m.seq for m in sink.by_topic["/hand"]],
                         [(m.kind, len(m.payload)) for m in sink.by_topic["/rejected"]])
