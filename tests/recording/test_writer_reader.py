@@ -123,8 +123,9 @@ def test_periodic_flush_puts_chunks_on_disk_before_close(tmp_path):
     try:
         for i in range(20):
             rec.write("/hand", Sample(pid=0, seq=i, x=0.1))
+        f0 = rec.flushes  # a flush may have come in the middle of the writes: wait for the next
         deadline = time.monotonic() + 5
-        while rec.flushes == 0 and time.monotonic() < deadline:
+        while rec.flushes <= f0 and time.monotonic() < deadline:
             time.sleep(0.01)
         time.sleep(0.02)
         r = RecordingReader(path, models=[Sample])  # read while the writer is still open
