@@ -18,8 +18,8 @@ is in, views, estimator, avatar, order, records,
 periodic).
 
 The CA policy: ``--policy`` (a TorchScript file with its metadata), else the bundled
-``ca_dqn.pt`` when it exists, else a hand-written phase-tracking TorchScript stand-in (the cost of
-a policy step does not depend on its weights).
+``ca_dqn.pt`` when it exists, else the hand-written phase-tracking TorchScript stand-in of
+standin_policy.py (the cost of a policy step does not depend on its weights).
 """
 
 from __future__ import annotations
@@ -36,29 +36,10 @@ from pathlib import Path
 
 import numpy as np
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from standin_policy import write_tracking_policy  # noqa: E402
+
 ORIGINAL_CHRONOS_MAX = 7
-
-
-def stand_in_policy(folder: Path) -> Path:
-    import torch
-
-    from chronos_py.policy.export import build_metadata, save_policy
-
-    class Tracker(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.register_buffer("actions", torch.linspace(-0.5, 0.5, 11))
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            want = -1.0 * x[:, 0:1] - 0.2 * (x[:, 2:3] - 4.0)
-            return -(self.actions[None, :] - want) ** 2
-
-    meta = build_metadata(dt=0.01, omega_bounds=(-15.0, 15.0), normalization="degree",
-                          training_config={"note": "benchmark stand-in, not trained"}, seed=0,
-                          name="bench_tracker", commit="bench")
-    path = folder / "bench_tracker.pt"
-    save_policy(Tracker(), path, meta)
-    return path
 
 
 def resolve_policy(arg: str | None, tmp: Path) -> str:
@@ -68,7 +49,7 @@ def resolve_policy(arg: str | None, tmp: Path) -> str:
     try:
         return str(resources.find("policies", "ca_dqn.pt"))
     except FileNotFoundError:
-        return str(stand_in_policy(tmp))
+        return str(write_tracking_policy(tmp / "bench_tracker.pt", dt=0.01, name="bench_tracker"))
 
 
 def loadgen(port: int, lo: int, hi: int, seconds: float) -> None:

@@ -1,8 +1,10 @@
-"""Whole sessions over real Zenoh: chronos-server --protocol … --synthetic 5, read back; kill -9,
-chronos-recover, chronos-server --resume. Real CLIs as subprocesses, loopback, tiny budgets."""
+"""Whole sessions over real Zenoh: the README's demo session (the shared ``demo_recording``) read
+back; kill -9 mid-trial, chronos-recover, chronos-server --resume, chronos-analyze on the parts;
+SIGTERM mid-trial. Real CLIs as subprocesses, loopback, tiny budgets."""
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -16,42 +18,22 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from chronos_py.analysis.session import load_session
+from chronos_py.cli import analyze as analyze_cli
 from chronos_py.protocol.records import QuestionnaireResult, SessionEvent, TrialEvent
 from chronos_py.protocol.schedule import Schedule
 from chronos_py.recording import RecordingReader
 from chronos_py.resources import data_dir
 from chronos_py.wire.messages import HandSample
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 BIN = Path(sys.executable).parent
 
 
-def make_policy(path: Path) -> Path:
-    """A real TorchScript policy (hand-written, not trained): steers omega_a to cancel arg q_a."""
-    import torch
-
-    from chronos_py.policy.export import build_metadata, save_policy
-
-    class Tracker(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.register_buffer("actions", torch.linspace(-0.5, 0.5, 11))
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            want = -1.0 * x[:, 0:1] - 0.2 * (x[:, 2:3] - 4.0)
-            return -(self.actions[None, :] - want) ** 2
-
-    meta = build_metadata(dt=0.025, omega_bounds=(-15.0, 15.0), normalization="degree",
-                          training_config={"note": "hand-written test policy"}, seed=0,
-                          name="tracker_test", commit="test")
-    save_policy(Tracker(), path, meta)
-    return path
-
-
-def lab_protocol(tmp: Path, **timing) -> Path:
-    """demo.yaml as a lab's own file: the CA policy is a test policy beside it (a path)."""
-    make_policy(tmp / "tracker.pt")
+def lab_protocol(tmp: Path, write_policy, **timing) -> Path:
+    """demo.yaml as a lab's own file with shorter timing: the CA policy is the stand-in beside it."""
+    write_policy(tmp / "tracker.pt")
     text = (data_dir("protocols") / "demo.yaml").read_text().replace("file: ca_dqn.pt", "file: tracker.pt")
     for k, v in timing.items():
         text, n = re.subn(rf"(\n\s*{k}:) [0-9.]+", rf"\1 {v}", text)
@@ -99,38 +81,15 @@ def check_hand_sequences(r: RecordingReader) -> dict[int, tuple[int, int]]:
     return missing
 
 
-def bundled_policy_exists(name: str = "ca_dqn.pt") -> bool:
-    return (data_dir("policies") / name).exists()
-
-
-def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
+def test_demo_session_over_zenoh_recorded_and_read_back(demo_session, demo_recording):
     """The README's demo: `chronos-server --protocol demo.yaml --synthetic 5 --listen
-    tcp/127.0.0.1:0 --record DIR` (run.sh's flags), read back. Uses the bundled demo.yaml and its
-    policies/ca_dqn.pt; before that policy is shipped, the same protocol as a lab file with a
-    test policy."""
-    if bundled_policy_exists():
-        proto, policy_file = "demo.yaml", "ca_dqn.pt"
-    else:
-        proto, policy_file = str(lab_protocol(tmp_path)), "tracker.pt"
-        print("policies/ca_dqn.pt not shipped yet: demo.yaml as a lab file with a test policy")
-    t0 = time.monotonic()
-    proc = server("--protocol", proto, "--record", str(tmp_path / "rec"), cwd=tmp_path)
-    out = finish(proc, 150)
-    wall = time.monotonic() - t0
-    assert proc.returncode == 0, out[-3000:]
+    tcp/127.0.0.1:0 --record DIR` (run.sh's flags) with the bundled policies/ca_dqn.pt, read back."""
+    out = Path(demo_session["log"]).read_text()
     assert re.search(r"session \S+ \(demo\): finished", out)
     assert "[6/6]" in out and "<r_net>=" in out
-    path = recording_path(out)
-    r = RecordingReader(path)
-    assert not r.truncated and not r.decode_errors
-    with open(path, "rb") as f:
-        assert make_reader(f).get_summary().statistics.message_count == sum(r.message_counts.values())
-    from chronos_py.recording.topics import TOPICS
-    assert set(r.topics) <= set(TOPICS), set(r.topics) - set(TOPICS)  # all documented
-    for name in ("session", "protocol", "schedule", "roster", "policies", "software", "host"):
-        assert name in r.metadata, name
+    path = demo_recording
+    r = RecordingReader(path)  # the file itself: tests/recording/test_demo_recording.py
     assert r.metadata["protocol"]["name"] == "demo"
-    assert policy_file in r.metadata["policies"]["json"] and "sha256" in r.metadata["policies"]["json"]
     schedule = Schedule.model_validate_json(r.metadata["schedule"]["json"])
     by = r.by_topic()
     trials = [m.message for m in by["/trial"]]
@@ -195,12 +154,19 @@ def test_demo_session_over_zenoh_recorded_and_read_back(tmp_path):
     assert len(by["/avatar"]) > 0 and len(by["/view"]) > 0
     sess = [m.message for m in by["/session"]]
     assert isinstance(sess[0], SessionEvent) and sess[0].event == "started" and sess[-1].event == "finished"
-    print(f"demo session: {wall:.1f} s wall, {sum(r.message_counts.values())} messages, "
+    print(f"demo session: {demo_session['wall_s']:.1f} s wall, {sum(r.message_counts.values())} messages, "
           f"{path.stat().st_size / 1e6:.2f} MB")
 
 
-def test_kill_9_mid_trial_then_recover_and_resume(tmp_path):
-    proto = lab_protocol(tmp_path, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
+def analyze(capsys, *paths: Path) -> dict:
+    """chronos-analyze --json on ``paths`` (in this process: the CLI's own entry point)."""
+    capsys.readouterr()
+    assert analyze_cli.main([*map(str, paths), "--json", "--rho-window", "1", "--replications", "0"]) == 0
+    return json.loads(capsys.readouterr().out)
+
+
+def test_kill_9_mid_trial_then_recover_analyse_and_resume(tmp_path, tracking_policy, capsys):
+    proto = lab_protocol(tmp_path, tracking_policy, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
     rec = tmp_path / "rec"
     proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
     lines = []
@@ -227,7 +193,9 @@ def test_kill_9_mid_trial_then_recover_and_resume(tmp_path):
     r = RecordingReader(broken)
     assert r.truncated  # no footer: the writer was killed
     # chronos-recover: a valid file with everything up to at most 1 s before the kill
-    fixed = tmp_path / "fixed.mcap"
+    parts = tmp_path / "parts"
+    parts.mkdir()
+    fixed = parts / "fixed.mcap"
     res = subprocess.run([str(BIN / "chronos-recover"), str(broken), str(fixed)], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 0, res.stderr
@@ -240,12 +208,20 @@ def test_kill_9_mid_trial_then_recover_and_resume(tmp_path):
     ev = [m.message for m in rf.messages(["/trial"])]
     assert [t.trial_index for t in ev if t.event == "stopped"] == [0, 1]
     assert any(t.trial_index == 2 and t.event == "started" for t in ev)
-    # resume from the broken file (the recovered one would do as well)
-    proc2 = server("--resume", str(broken), "--record", str(rec), cwd=tmp_path)
+    # the recovered file analyses: the trial cut by the kill is known as incomplete
+    s = load_session(fixed)
+    assert not s.truncated and load_session(broken).truncated  # the broken file reads as it is too
+    finished = [t for t in s.trials if t.complete]
+    assert len(finished) == 2 and s.trials[0].condition == "Solo" and not s.trials[-1].complete
+    g = analyze(capsys, fixed)["groups"][0]
+    assert g["n_trials"] == 2 and g["n_incomplete_trials"] == len(s.trials) - 2 >= 1
+    assert sum(e["n_trials"] for e in g["conditions"].values()) == 1  # minus Solo
+    # resume from the broken file (the recovered one would do as well), into the parts' folder
+    proc2 = server("--resume", str(broken), "--record", str(parts), cwd=tmp_path)
     out = finish(proc2, 120)
     assert proc2.returncode == 0, out[-3000:]
     new = recording_path(out)
-    assert new.name == f"{r.session_id}.resume1.mcap" and new.parent == rec
+    assert new.name == f"{r.session_id}.resume1.mcap" and new.parent == parts
     r2 = RecordingReader(new)
     assert r2.session_id == r.session_id and not r2.truncated
     assert r2.metadata["session"]["previous_file"] == broken.name
@@ -261,10 +237,15 @@ def test_kill_9_mid_trial_then_recover_and_resume(tmp_path):
     assert solo2 == solo1 and len(solo1) == 5  # carried over, not re-estimated
     assert re.search(r"session \S+ \(demo\): finished", out) and "1 in earlier" not in out
     assert "2 in earlier parts" in out
+    # the recovered part and the resumed one are analysed as one session
+    groups = analyze(capsys, parts)["groups"]
+    assert len(groups) == 1 and groups[0]["session_id"] == r.session_id
+    assert groups[0]["n_trials"] == 6 and groups[0]["n_incomplete_trials"] == 0
+    assert list(groups[0]["conditions"]) == ["P", "CA", "NA", "CA-RC", "CA-RF"]
 
 
-def test_sigterm_mid_trial_finishes_the_file_and_marks_the_trial_aborted(tmp_path):
-    proto = lab_protocol(tmp_path, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
+def test_sigterm_mid_trial_finishes_the_file_and_marks_the_trial_aborted(tmp_path, tracking_policy):
+    proto = lab_protocol(tmp_path, tracking_policy, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
     rec = tmp_path / "rec"
     proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
     lines = []

@@ -1,6 +1,9 @@
 """chronos-replay and the live sink: the .rrd read back with rerun.chunk.RrdReader."""
 
+import subprocess
+import sys
 from collections import Counter, defaultdict
+from pathlib import Path
 
 import pytest
 from rerun.chunk import RrdReader
@@ -8,6 +11,8 @@ from rerun.chunk import RrdReader
 from chronos_py.cli import replay
 from chronos_py.recording import RecordingReader
 from chronos_py.replay.live import LiveRerunSink
+
+BIN = Path(sys.executable).parent
 
 
 def _read(path):
@@ -29,14 +34,6 @@ def _counts(path):
 @pytest.fixture(scope="module")
 def counts(simulated_recording):
     return _counts(simulated_recording)
-
-
-@pytest.fixture(scope="module")
-def short_recording(tmp_path_factory):
-    from chronos_py.analysis.simulated_session import write_simulated_session
-
-    return write_simulated_session(tmp_path_factory.mktemp("short") / "short.mcap", seed=2,
-                                   conditions=("Solo", "P", "CA"), trial_s=1.5, rest_s=0.25)
 
 
 def _check(rows, timelines, counts, n_trials=12, avatar_trial=3):
@@ -93,14 +90,28 @@ def test_replay_bad_arguments(tmp_path, capsys):
 @pytest.mark.integration
 def test_replay_to_an_absent_viewer_gives_up_with_a_message(short_recording):
     import socket
-    import subprocess
-    import sys
-    from pathlib import Path
 
     with socket.socket() as s:  # a port nobody listens on
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    r = subprocess.run([str(Path(sys.executable).parent / "chronos-replay"), str(short_recording),
+    r = subprocess.run([str(BIN / "chronos-replay"), str(short_recording),
                         "--connect", f"rerun+http://127.0.0.1:{port}/proxy", "--timeout", "1"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "did not take the data" in r.stderr
+
+
+@pytest.mark.integration
+def test_replay_of_the_demo_session(demo_recording, tmp_path):
+    out = tmp_path / "s.rrd"
+    r = subprocess.run([str(BIN / "chronos-replay"), str(demo_recording), "--save", str(out)],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    rows = {}
+    for ch in RrdReader(str(out)).stream().to_chunks():
+        if not ch.is_static:
+            rows[ch.entity_path] = rows.get(ch.entity_path, 0) + ch.num_rows
+    counts = RecordingReader(demo_recording).message_counts
+    assert rows["/order/r_net"] == counts["/phases"]
+    assert rows["/avatar/omega"] == counts["/avatar"]
+    assert sum(v for k, v in rows.items() if k.startswith("/views/")) == counts["/view"]
+    assert all(rows[f"/participants/p{p}/phase"] > 0 for p in range(1, 6))

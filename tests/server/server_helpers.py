@@ -7,7 +7,6 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from pathlib import Path
 
 import zenoh
 
@@ -106,29 +105,6 @@ def wait_for(cond, timeout=5.0, step=0.02):
             return True
         time.sleep(step)
     return cond()
-
-
-def make_tracking_policy(path: Path, dt: float = 0.025) -> Path:
-    """A real TorchScript policy: Q(xi)_a = -(dw_a + k arg q_a + g (omega_a - w0))^2 (a phase-
-    tracking avatar that slows down when ahead of its neighbours and drifts towards w0)."""
-    import torch
-
-    from chronos_py.policy.export import build_metadata, save_policy
-
-    class Tracker(torch.nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.register_buffer("actions", torch.linspace(-0.5, 0.5, 11))
-
-        def forward(self, x: torch.Tensor) -> torch.Tensor:
-            want = -1.0 * x[:, 0:1] - 0.2 * (x[:, 2:3] - 4.0)
-            return -(self.actions[None, :] - want) ** 2
-
-    meta = build_metadata(dt=dt, omega_bounds=(-15.0, 15.0), normalization="degree",
-                          training_config={"note": "hand-written test policy, not trained"}, seed=0,
-                          name="tracking_test", commit="test")
-    save_policy(Tracker(), path, meta)
-    return path
 
 
 def offline_r_net(profile, seed: int, countdown_s: float, trial_s: float, batch: int = 40,
