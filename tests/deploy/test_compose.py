@@ -91,8 +91,8 @@ def test_the_demo_protocol_validates_and_its_policies_ship():
             find("policies", pol.file)
         except FileNotFoundError:
             missing.append(pol.file)
-    if missing:   # the container demo cannot run before the CA issue ships its policy
-        pytest.skip(f"policies not shipped yet: {missing} (docker compose up would fail at start)")
+    assert missing == [], f"docker compose up would fail at start: {missing} not shipped"
+    assert spec.policies  # the demo runs a CA avatar
 
 
 def test_named_data_exist():

@@ -23,10 +23,11 @@ import pytest
 
 from chronos_py.policy.runtime import load_policy
 from chronos_py.profiles import load_profile
+from chronos_py.resources import find
 
-from server_helpers import make_tracking_policy, offline_r_net
+from server_helpers import offline_r_net
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 PROFILE = Path(__file__).parent / "data" / "headless5.yaml"
 SEED = 1
@@ -47,27 +48,17 @@ def _server(avatar: str, policy: Path | None) -> tuple[float, str]:
     return float(m.group(1)), out.stdout
 
 
-def _shipped_policy():
-    from chronos_py import resources
-    try:
-        return resources.find("policies", "ca_dqn_paper.pt")
-    except FileNotFoundError:
-        return None
-
-
 @pytest.mark.parametrize("avatar", ["none", "ca", "ca_paper"])
-def test_headless_r_net_matches_offline_simulation(avatar, tmp_path):
+def test_headless_r_net_matches_offline_simulation(avatar, tmp_path, tracking_policy):
     """``ca``: a hand-written tracking policy (dt = 25 ms); ``ca_paper``: the shipped paper-faithful
     DQN (trained at dt = 10 ms; here stepped at the tick, ``--avatar-integration tick``, on both
     sides, so the offline reference integrates it the same way)."""
     profile = load_profile(PROFILE)
     policy = None
     if avatar == "ca":
-        policy = make_tracking_policy(tmp_path / "tracking.pt", dt=0.025)
+        policy = tracking_policy(tmp_path / "tracking.pt", dt=0.025)
     elif avatar == "ca_paper":
-        policy = _shipped_policy()
-        if policy is None:
-            pytest.skip("policies/ca_dqn_paper.pt is not there yet")
+        policy = find("policies", "ca_dqn_paper.pt")
 
     def ctrl():
         return load_policy(policy).make_controller() if policy is not None else None

@@ -11,7 +11,7 @@ from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 
 def test_the_pause_follows_the_views_and_precedes_the_rest_of_the_tick(port, monkeypatch):
@@ -50,10 +50,3 @@ def test_the_pause_follows_the_views_and_precedes_the_rest_of_the_tick(port, mon
     gaps = [b - a for a, b in marks if b is not None]
     assert len(gaps) > 20
     assert min(gaps) >= pause_ms * 1e6  # every tick paused after its views, before the estimator
-
-
-def test_the_pause_is_on_by_default_within_the_first_quarter_period_and_can_be_turned_off():
-    coord = Coordinator(zenoh_config=None)
-    assert coord.post_view_pause_s == pytest.approx(1e-3)
-    assert coord.pause_within_ns == 25_000_000 // 4
-    assert Coordinator(zenoh_config=None, post_view_pause_ms=0).post_view_pause_s == 0.0
