@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # One entry point that sets itself up on a fresh machine.
 #   ./run.sh demo    headless demo session (synthetic humans, embedded router)
-#   ./run.sh test    the test suite
+#   ./run.sh test    the test suite without the slow suites (what CI runs), in parallel
+#   ./run.sh test-all    every test, the long studies, soaks and network-namespace suites included
 #   ./run.sh setup   only create/update the virtual environment (.venv)
 # Any other arguments after the verb are passed on.
 set -euo pipefail
@@ -30,6 +31,25 @@ setup() {
     fi
 }
 
+# Browser tests drive Debian's chromium (never a downloaded browser): install it when missing.
+ensure_chromium() {
+    if [ ! -x /usr/bin/chromium ] && command -v apt-get >/dev/null 2>&1; then
+        echo "run.sh: /usr/bin/chromium is missing: installing Debian's chromium (apt-get install -y chromium)" >&2
+        if ! { apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium; } \
+                > "$VENV/apt-chromium.log" 2>&1; then
+            tail -n 20 "$VENV/apt-chromium.log" >&2
+            echo "run.sh: could not install chromium (log: $VENV/apt-chromium.log); browser tests will fail" >&2
+        fi
+    fi
+}
+
+# pytest in parallel (pytest-xdist): workers default to twice the cores, since most tests wait
+# on subprocesses, sockets and real-time trials rather than compute; CHRONOS_TEST_WORKERS overrides.
+run_tests() {
+    local workers="${CHRONOS_TEST_WORKERS:-$(( $(nproc) * 2 ))}"
+    exec "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 "$@"
+}
+
 verb="${1:-demo}"
 shift || true
 setup
@@ -44,10 +64,15 @@ case "$verb" in
         fi
         ;;
     test)
-        exec "$PY" -m pytest -q "$@"
+        ensure_chromium
+        run_tests -m "not slow" "$@"
+        ;;
+    test-all)
+        ensure_chromium
+        run_tests "$@"
         ;;
     *)
-        echo "usage: ./run.sh [demo|test|setup] [args...]" >&2
+        echo "usage: ./run.sh [demo|test|test-all|setup] [args...]" >&2
         exit 2
         ;;
 esac

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_latency.py"
 

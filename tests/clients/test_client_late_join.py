@@ -24,7 +24,7 @@ from chronos_py.server import Coordinator, TrialSpec  # noqa: E402
 from chronos_py.wire import keys  # noqa: E402
 from chronos_py.wire.zconfig import free_tcp_port, make_config  # noqa: E402
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 PID = 3
 

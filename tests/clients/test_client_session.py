@@ -41,7 +41,7 @@ from chronos_py.wire.codec import decode  # noqa: E402
 from chronos_py.wire.messages import AnswerAck, ControlEvent, HandSample, QuestionnaireAnswer, View  # noqa: E402
 from chronos_py.wire.zconfig import free_tcp_port, make_config  # noqa: E402
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 SESSION = keys.DEFAULT_SESSION
 PID = 3

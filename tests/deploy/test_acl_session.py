@@ -27,7 +27,7 @@ from chronos_py.wire.messages import BallSlot, ControlEvent, HandSample, View
 from chronos_py.wire.zconfig import free_tcp_port
 from deploy_helpers import BIN, Collector, client_config, read_recording, start_server, start_synth, stop_all
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 S = keys.DEFAULT_SESSION
 FORGED_INSTANCE = 424242

@@ -18,7 +18,7 @@ import pytest
 
 from deploy_helpers import read_recording, start_server, start_synth, stop_all, wait_for_state
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 
 def _hands(rec) -> dict[int, list[tuple[int, int]]]:
@@ -112,6 +112,7 @@ def lab():
         yield lab
 
 
+@pytest.mark.slow  # a network-namespace lab
 def test_slow_consumer_does_not_hold_back_the_tick(lab, tmp_path):
     """Participants 1, 2 are synthetic humans (namespaces c1, c2); namespace c3 holds a consumer
     subscribed to every key of the session whose callback takes 20 ms per sample (it can take

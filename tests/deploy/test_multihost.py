@@ -34,7 +34,7 @@ import pytest
 
 from netns import NetnsLab, unavailable_reason
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = [pytest.mark.integration, pytest.mark.slow]  # a network-namespace lab
 
 BIN = Path(sys.executable).parent
 LEASE_MS = 2000

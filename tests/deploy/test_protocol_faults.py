@@ -16,7 +16,7 @@ import pytest
 
 from deploy_helpers import BIN, cli_env, read_recording, start_server, start_synth, stop_all
 
-pytestmark = [pytest.mark.integration, pytest.mark.slow]
+pytestmark = pytest.mark.integration
 
 PROTOCOL = """\
 version: 1

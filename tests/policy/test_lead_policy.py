@@ -118,7 +118,7 @@ def test_estimated_observation_training_searches_the_safeguards_and_repeats():
     np.testing.assert_array_equal(g_true.theta0, g_est.theta0)
 
 
-@pytest.mark.slow
+@pytest.mark.integration
 def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path, chronos_train):
     proc, out = chronos_train({"algorithm": "cem_lead", **TINY})
     assert proc.returncode == 0, proc.stderr

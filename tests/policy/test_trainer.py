@@ -31,7 +31,6 @@ def test_seeded_training_is_deterministic():
     assert r1.transitions == 2 * TINY_ENV.episode_steps
 
 
-@pytest.mark.slow
 def test_training_reduces_td_loss_on_fixed_problem():
     """A real learning signal: on the paper's set-up, the TD loss falls as Q fits the rewards."""
     cfg = _tiny(episodes=6, env=EnvConfig(episode_seconds=1.0), learning_starts=32,
@@ -58,7 +57,6 @@ def test_replay_buffer_wraps():
 
 
 @pytest.mark.integration
-@pytest.mark.slow
 def test_chronos_train_cli_writes_policy(tmp_path, chronos_train):
     p, out = chronos_train("name: tiny\nseed: 2\nepisodes: 2\nlearning_starts: 10\nbatch_size: 8\n"
                            "eval_seconds: 0\nenv:\n  episode_seconds: 0.2\n", out_name="tiny.pt", timeout=120)

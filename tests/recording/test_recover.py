@@ -108,7 +108,6 @@ WRITER = textwrap.dedent('''
 
 
 @pytest.mark.integration
-@pytest.mark.slow
 def test_sigkill_then_recover_keeps_all_but_the_last_second(tmp_path):
     src, dst = tmp_path / "killed.mcap", tmp_path / "fixed.mcap"
     proc = subprocess.Popen([sys.executable, "-c", WRITER, str(src)], stdout=subprocess.PIPE, text=True)

@@ -15,7 +15,7 @@ from chronos_py.wire import AnswerAck, QuestionnaireAnswer, QuestionnairePrompt,
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 
 class ListSink:

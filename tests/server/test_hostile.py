@@ -15,7 +15,7 @@ from chronos_py.wire import keys
 
 from server_helpers import client_config, router_config, wait_for
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 
 def hand(pid, seq, x=0.5, **kw):
