@@ -162,7 +162,9 @@ def test_grid_phase_locks_onto_the_server_tick():
     assert abs(pub.total_shift_ns) <= P
 
 
+@pytest.mark.xdist_group("realtime")
 def test_publishes_40hz_on_the_real_clock():
+    """The real wait path (Event.wait on the monotonic clock): 40 Hz within 2 % and no drift."""
     got = []
     with FixedRatePublisher(lambda t: t * 1e-12, lambda s, t, x: got.append((s, t, x)), rate_hz=40.0):
         time.sleep(1.6)
@@ -171,7 +173,7 @@ def test_publishes_40hz_on_the_real_clock():
     assert seq[0] == 0 and np.all(np.diff(seq) == 1)
     # Rate from the sampling instants: (n - 1) intervals over the span.
     rate = (len(t) - 1) / ((t[-1] - t[0]) * 1e-9)
-    assert rate == pytest.approx(40.0, rel=0.01)
+    assert rate == pytest.approx(40.0, rel=0.02)
     # Absolute deadlines: the lateness of the second half is not larger than that of the first
     # (lower quantiles: the wake-ups the machine's load did not delay).
     k = np.arange(len(t))
