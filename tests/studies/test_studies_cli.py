@@ -59,11 +59,11 @@ def test_literature_table_is_deterministic(tmp_path, standin_policy):
     assert json.loads((c.out / "table1.json").read_text())["groups"] != ja
 
 
-def test_bad_policy_is_a_clear_cli_error(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "chronos_py.cli.sim", "degree", "--quick", "--out",
-                           str(tmp_path), "--policy", str(tmp_path / "nope.pt")],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2 and "nope.pt" in proc.stderr
+def test_bad_policy_is_a_clear_cli_error(tmp_path, capsys):
+    from chronos_py.cli import sim  # the CLI's entry point, in this process
+
+    code = sim.main(["degree", "--quick", "--out", str(tmp_path), "--policy", str(tmp_path / "nope.pt")])
+    assert code == 2 and "nope.pt" in capsys.readouterr().err
 
 
 @pytest.mark.integration
