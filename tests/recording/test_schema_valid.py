@@ -1,18 +1,13 @@
 """A demo session's recording validates against its own schemas: every message of every channel
 against its channel's JSON schema (the ``jsonschema`` library, as schema-driven MCAP tools read a
-file), the file read with CRC validation on. The session is the real one: ``chronos-server
---protocol demo.yaml --synthetic 5`` over Zenoh on loopback, with shorter trials."""
+file), the file read with CRC validation on. The session is the real one: the README's demo
+session (``demo_recording``, tests/conftest.py), chronos-server over Zenoh on loopback."""
 
 from __future__ import annotations
 
 import io
 import json
 import math
-import os
-import re
-import signal
-import subprocess
-import sys
 from collections import Counter
 from pathlib import Path
 
@@ -21,42 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from chronos_py.recording import Recorder, RecordingReader
-from chronos_py.resources import data_dir
 from chronos_py.wire.records import PhaseEstimates
-
-BIN = Path(sys.executable).parent
-
-
-@pytest.fixture(scope="module")
-def demo_session_file(request, tmp_path_factory) -> Path:
-    """The shared demo recording (``demo_recording`` of tests/conftest.py) when there is one, else
-    demo.yaml (bundled policies) with 1.5 s trials, recorded here by the real server."""
-    try:
-        return Path(request.getfixturevalue("demo_recording"))
-    except pytest.FixtureLookupError:
-        pass
-    tmp = tmp_path_factory.mktemp("demo_schema")
-    text = (data_dir("protocols") / "demo.yaml").read_text()
-    for k, v in {"trial_s": 1.5, "countdown_s": 0.5, "rest_s": 0.25}.items():
-        text, n = re.subn(rf"(\n\s*{k}:) [0-9.]+", rf"\1 {v}", text)
-        assert n == 1, k
-    proto = tmp / "demo_short.yaml"
-    proto.write_text(text.replace("file: ca_dqn.pt", f"file: {data_dir('policies') / 'ca_dqn.pt'}"))
-    proc = subprocess.Popen([str(BIN / "chronos-server"), "--protocol", str(proto), "--synthetic", "5",
-                             "--listen", "tcp/127.0.0.1:0", "--no-multicast-scouting",
-                             "--record", str(tmp / "rec")],
-                            cwd=tmp, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)
-    try:
-        out, _ = proc.communicate(timeout=150)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"demo session did not finish:\n{out[-3000:]}")
-    assert proc.returncode == 0, out[-3000:]
-    paths = re.findall(r"^recording: (.+\.mcap)$", out, re.M)
-    assert paths, out[-2000:]
-    return Path(paths[-1])
 
 
 def validate_file(path: Path) -> tuple[Counter, Counter, dict]:
@@ -84,20 +44,19 @@ def validate_file(path: Path) -> tuple[Counter, Counter, dict]:
 
 
 @pytest.mark.integration
-@pytest.mark.slow
-def test_demo_recording_every_message_valid_against_its_channel_schema(demo_session_file):
-    total, invalid, first = validate_file(demo_session_file)
+def test_demo_recording_every_message_valid_against_its_channel_schema(demo_recording):
+    total, invalid, first = validate_file(demo_recording)
     assert not invalid, first
     # the demo's channels, each with messages (/phases with null r_net among them)
     for topic in ("/hand", "/view", "/phases", "/avatar", "/control", "/state", "/trial", "/session",
                   "/questionnaire", "/prompt", "/answer", "/ack", "/admission", "/presence",
                   "/slots", "/trial_config", "/latency", "/tick_stats", "/solo_frequency"):
         assert total[topic] > 0, topic
-    phases = [m.message for m in RecordingReader(demo_session_file).messages(["/phases"])]
+    phases = [m.message for m in RecordingReader(demo_recording).messages(["/phases"])]
     undefined = [p for p in phases if p.r_net is None]  # before the first trial's set-up, after the end
     assert undefined and all(p.state in ("waiting", "end") and p.r_tot is None for p in undefined)
     assert all(p.r_net is not None and 0 <= p.r_net <= 1 for p in phases if p.state == "trial")
-    with open(demo_session_file, "rb") as f:  # the summary agrees with what was read
+    with open(demo_recording, "rb") as f:  # the summary agrees with what was read
         assert make_reader(f, validate_crcs=True).get_summary().statistics.message_count == sum(total.values())
     print(f"{sum(total.values())} messages on {len(total)} channels, all valid")
 
