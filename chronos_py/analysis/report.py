@@ -41,6 +41,9 @@ AUTO_HILBERT_MIN_S = 15.0
 DEFAULT_JITTER = 0.3
 #: ``coupling_lag="auto"`` scans perception lags 0 .. MAX_LAG_S (one tick apart), keeps the best fit.
 MAX_LAG_S = 0.3
+#: Fewer non-zero paired differences than this and the exact one-sided Wilcoxon test cannot give
+#: p < 0.05 (its smallest p is 0.5^n): its p is shown marked as uninformative.
+MIN_WILCOXON_N = 5
 
 
 
@@ -222,7 +225,15 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
             if not pairs:
                 continue
             w = wilcoxon_signed_rank([a for a, _ in pairs], [b for _, b in pairs], "greater")
-            e["wilcoxon_vs_P"] = w.to_dict() | {"pairs": len(pairs)}
+            # the exact one-sided test cannot go below 0.5^n: with n < 5 it cannot reach 0.05
+            e["wilcoxon_vs_P"] = w.to_dict() | {"pairs": len(pairs),
+                                                "min_possible_p": 0.5 ** w.n if w.n else 1.0,
+                                                "informative": w.n >= MIN_WILCOXON_N}
+            if w.n < MIN_WILCOXON_N:
+                e.setdefault("notes", []).append(
+                    f"Wilcoxon vs P from {w.n} non-zero paired difference(s): the smallest p it can "
+                    f"give is {0.5 ** w.n:.3g}, so its p = {_p(w.pvalue)} says nothing "
+                    f"(at least {MIN_WILCOXON_N} pairs are needed to reach p < 0.05)")
             if len(e["real"]) != len(base):
                 e.setdefault("notes", []).append(
                     f"{len(e['real'])} trials vs {len(base)} of P: paired the first {k} in order")
@@ -280,6 +291,22 @@ def _f(x, nd=3) -> str:
     return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.{nd}f}"
 
 
+def _g(x, nd=3) -> str:
+    """A quantity at ``nd`` significant digits (a window of 0.49999936 s prints as 0.5)."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "–"
+    return f"{float(x):.{nd}g}"
+
+
+def _wp(w: dict | None) -> str:
+    """A Wilcoxon p-value, marked when too few pairs make it uninformative."""
+    if not w:
+        return "–"
+    if not w.get("informative", True):
+        return f"{_p(w['pvalue'])}; n = {w['n']}, uninformative"
+    return _p(w["pvalue"])
+
+
 def _p(x) -> str:
     if x is None:
         return "–"
@@ -290,7 +317,7 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
     """The analysis report (markdown) of one or more groups (sessions)."""
     L: list[str] = ["# Session analysis", ""]
     L.append(f"Groups (sessions): {len(groups)}. Metrics: time averages over each trial's ticks in "
-             f"state `trial`; ρ with window T_w = {groups[0]['rho_window_s'] if groups else '–'} s. "
+             f"state `trial`; ρ with window T_w = {_g(groups[0]['rho_window_s']) if groups else '–'} s. "
              "The paper's metric is ⟨r_net⟩ for conditions that add an avatar (CA, NA) and ⟨r_tot⟩ "
              "otherwise (P, CA-RC, CA-RF). Wilcoxon: one-sided exact signed-rank, condition > P, "
              "trials paired in order of occurrence. ANOVA: synthetic vs real per condition, "
@@ -312,7 +339,7 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
                     cells.append("–")
                     continue
                 w = e.get("wilcoxon_vs_P")
-                cells.append(f"{_f(e['real_mean'])}" + (f" ({_p(w['pvalue'])})" if w else "")
+                cells.append(f"{_f(e['real_mean'])}" + (f" ({_wp(w)})" if w else "")
                              + " \\| " + _f(e["synthetic_mean"]))
             L.append(f"| {g['group']} | " + " | ".join(cells) + " |")
         L.append("")
@@ -339,11 +366,11 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
             L.append(f"Coupling estimate (from {cp.get('source')} phases, stand-in for "
                      f"calabrese2021spontaneous; see docs/analysis.md): c = {_f(cp.get('c'))} ± "
                      f"{_f(cp.get('c_stderr'))} (R² = {_f(cp.get('r_squared'))}, "
-                     f"{cp.get('n_windows')} windows of {cp.get('window_s')} s, normalization "
+                     f"{cp.get('n_windows')} windows of {_g(cp.get('window_s'))} s, normalization "
                      f"`{cp.get('normalization')}`, perception lag {_f(cp.get('lag_s'), 3)} s"
                      + (f"; without a lag c = {_f(cp.get('c_without_lag'))}" if 'c_without_lag' in cp else "")
                      + f"). Replications: frequency jitter σ = "
-                     f"{_f(cp.get('jitter_used'))} rad/s per {cp.get('sim_dt')} s step "
+                     f"{_f(cp.get('jitter_used'))} rad/s per {_g(cp.get('sim_dt'))} s step "
                      f"(from {cp.get('jitter_method')}; {cp.get('solo_cycles')} Solo cycles).")
         else:
             L.append(f"Coupling not estimated: {cp.get('error', '–')}")
@@ -362,9 +389,12 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
                      f"| {_f(e['real_rho_mean'])} | {_f(e['by_source'].get('alg1'))} "
                      f"| {_f(e['by_source'].get('hilbert'))} "
                      f"| {_f(e['synthetic_mean'])} ± {_f(e['synthetic_std'])} "
-                     f"| {_p(w['pvalue']) if w else '–'} "
+                     f"| {_wp(w)} "
                      f"| {(_p(a['pvalue']) + ' (' + _p(a['pvalue_bonferroni']) + ')') if a else '–'} |")
         L.append("")
+        cnotes = [f"- {c}: {n}" for c, e in g["conditions"].items() for n in e.get("notes", [])]
+        if cnotes:
+            L += cnotes + [""]
         if g["questionnaire"]:
             L += ["### Questionnaire", "", "| condition | answers | % correct | chance | z | p (one-sided) |",
                   "|---|---|---|---|---|---|"]

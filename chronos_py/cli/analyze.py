@@ -9,7 +9,8 @@ and synthetic replications of every trial with it; one-way ANOVA synthetic vs re
 A folder argument analyses every ``*.mcap`` in it, one session = one group (the files of a resumed
 session, which share its session id, are merged: a trial cut by the kill counts once, finished). ``--out DIR`` writes
 ``report.md``, ``analysis.json`` and ``experiment_results.png``; ``--json`` prints the same numbers
-as JSON on stdout. Exit status 0, 2 on bad arguments or an unreadable recording.
+as JSON on stdout. Exit status 0; 2 on bad arguments, a file that is empty or not MCAP, or when no recording
+holds a trial (one line per problem; a recording without trials among others is left out).
 """
 
 from __future__ import annotations
@@ -21,22 +22,11 @@ import sys
 from pathlib import Path
 
 from chronos_py.analysis.metrics import DEFAULT_WINDOW_S
+from chronos_py.export.files import expand_inputs, mcap_file_problem
 
 
 def _sessions(inputs: list[str]) -> list[Path]:
-    out: list[Path] = []
-    for s in inputs:
-        p = Path(s)
-        if p.is_dir():
-            found = sorted(p.glob("*.mcap"))
-            if not found:
-                raise FileNotFoundError(f"{p}: no .mcap recordings in this folder")
-            out += found
-        elif p.is_file():
-            out.append(p)
-        else:
-            raise FileNotFoundError(f"{p}: no such recording or folder")
-    return out
+    return expand_inputs(inputs)
 
 
 def _part_number(session) -> int:
@@ -95,6 +85,12 @@ def main(argv: list[str] | None = None) -> int:
     except FileNotFoundError as exc:
         print(f"chronos-analyze: {exc}", file=sys.stderr)
         return 2
+    problems = [(p, mcap_file_problem(p)) for p in paths]
+    if any(why for _, why in problems):
+        for p, why in problems:
+            if why:
+                print(f"chronos-analyze: {p} {why}", file=sys.stderr)
+        return 2
     from chronos_py.analysis.report import analyse_session, make_figures, render_markdown
     from chronos_py.analysis.session import load_session, merge_sessions
 
@@ -110,18 +106,24 @@ def main(argv: list[str] | None = None) -> int:
     by_sid: dict[str, list] = {}
     for s in loaded:
         by_sid.setdefault(s.session_id or s.path, []).append(s)
-    groups = []
+    groups: list[dict] = []
+    skipped: list[str] = []
     for parts in by_sid.values():
         parts.sort(key=_part_number)
         session = merge_sessions(parts)
         if not session.trials:
-            print(f"chronos-analyze: {session.path}: no trial found ({'; '.join(session.notes) or 'empty'})",
-                  file=sys.stderr)
+            skipped.append(session.path)
+            continue
         groups.append(analyse_session(
             session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,
             sim_dt=args.sim_dt, coupling_source=args.coupling_source, jitter_std=args.jitter,
             replicate=args.replications > 0, coupling_normalization=args.coupling_normalization,
             coupling_lag=args.coupling_lag))
+    for path in skipped:
+        print(f"chronos-analyze: {path}: no trial recorded, nothing to analyse"
+              + (" (left out)" if groups else ""), file=sys.stderr)
+    if not groups:
+        return 2
     result = {"groups": groups}
     if args.out:
         out = Path(args.out)
