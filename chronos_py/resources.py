@@ -30,7 +30,20 @@ def find(kind: Kind, name: str | Path) -> Path:
     candidate = data_dir(kind) / p.name
     if candidate.exists():
         return candidate
-    available = sorted(f.name for f in data_dir(kind).iterdir() if f.is_file())
+    if not p.suffix and (data_dir(kind) / (p.name + _ITEM_SUFFIX[kind])).exists():
+        return data_dir(kind) / (p.name + _ITEM_SUFFIX[kind])
     singular = {"participants": "participant profile", "policies": "policy", "protocols": "protocol"}[kind]
-    raise FileNotFoundError(f"{singular} file {str(name)!r} not found "
-                            f"(bundled: {', '.join(a for a in available if not a.startswith('.')) or 'none'})")
+    names = ", ".join(bundled_names(kind)) or "none"
+    raise FileNotFoundError(f"{singular} file {str(name)!r} not found (bundled {kind}: {names})")
+
+
+#: The file that names a bundled item of each kind (a policy is its ``.pt`` and the ``.json``
+#: beside it; its training curves, figures and configs are not policies).
+_ITEM_SUFFIX = {"participants": ".yaml", "policies": ".pt", "protocols": ".yaml"}
+
+
+def bundled_names(kind: Kind) -> list[str]:
+    """The bare names of the bundled items of ``kind`` (e.g. ``ca_plan`` for ``ca_plan.pt``)."""
+    suffix = _ITEM_SUFFIX[kind]
+    return sorted(f.stem for f in data_dir(kind).iterdir()
+                  if f.is_file() and f.suffix == suffix and not f.name.startswith("."))

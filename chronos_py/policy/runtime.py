@@ -196,7 +196,8 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
             warnings.simplefilter("ignore")
             module = torch.jit.load(str(p), map_location="cpu")
     except Exception as exc:  # noqa: BLE001 - torch raises many types; report them alike
-        _fail(p, f"not a loadable TorchScript file: {exc}")
+        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0]
+        _fail(p, f"the file is corrupt or not a TorchScript module (torch.jit.load: {reason})")
     module.eval()
     pol = Policy(p, module, meta)
     try:
