@@ -8,6 +8,7 @@ Hand positions are published at exactly 40 Hz on a thread of their own, whatever
 
 Input: ``--input mouse`` (default), ``keyboard`` (left/right arrows), ``file:PATH`` (a recorded
 CSV ``time_ns,x``, e.g. written with ``--save-input``), ``leap`` (Ultraleap's Python bindings).
+``--check`` tests the device and exits (a Leap without its bindings or tracking service says so).
 Keys: F11 toggles fullscreen, Ctrl+Q quits. Exit codes: 0 session over / window closed,
 2 bad arguments or input device unavailable, 3 the server rejected this participant number.
 Installs with the ``client`` extra only (no torch).
@@ -29,8 +30,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="chronos-client", description=__doc__.split("\n\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--participant", "-p", type=int, required=True, metavar="N",
-                   help="this computer's participant number (1, 2, ...), as given by the experimenter")
+    p.add_argument("--participant", "-p", type=int, default=None, metavar="N",
+                   help="this computer's participant number (1, 2, ...), as given by the experimenter "
+                        "(required, except with --check)")
+    p.add_argument("--check", action="store_true",
+                   help="test the input device (--input) and exit: 0 when it works, 2 with what is "
+                        "wrong (no window, no network)")
     p.add_argument("--session", default=keys.DEFAULT_SESSION,
                    help=f"session id (default {keys.DEFAULT_SESSION!r}; only if the server uses another)")
     p.add_argument("--input", default="mouse", metavar="DEVICE",
@@ -76,8 +81,83 @@ def _parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+#: How long ``--check`` waits for the Leap service's first tracking frame.
+LEAP_WAIT_S = 3.0
+
+
+def check_device(spec: str, leap_range: str = "-150,150", leap_hand: str = "any",
+                 keyboard_speed: float = 15.0, out=None, leap_wait_s: float = LEAP_WAIT_S) -> int:
+    """``--check``: open the input device as a session would, say whether it works (exit code)."""
+    import time
+
+    from chronos_py.clients.gui.input_devices import (InputDeviceUnavailable, make_device,
+                                                      read_input_file)
+
+    out = out or sys.stdout
+
+    def say(ok: bool, msg: str) -> int:
+        print(f"chronos-client --check: input {spec}: {'OK' if ok else 'NOT USABLE'}: {msg}",
+              file=out if ok else sys.stderr, flush=True)
+        return 0 if ok else 2
+
+    kind, _, arg = spec.partition(":")
+    try:
+        lo, hi = (float(v) for v in leap_range.split(","))
+    except ValueError:
+        return say(False, f"--leap-range {leap_range!r}: expected LO,HI in mm, e.g. -150,150")
+    if kind in ("mouse", "keyboard"):
+        import os
+        os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+        try:
+            import pygame
+        except ImportError as err:
+            return say(False, f"pygame is not installed ({err}); pip install chronos-py[client]")
+        try:
+            pygame.display.init()
+            surface = pygame.display.set_mode((320, 240))
+            driver = pygame.display.get_driver()
+            surface.fill((0, 0, 0))
+        except pygame.error as err:
+            return say(False, f"no display to open a window on ({err}); a participant PC needs "
+                              "a desktop session (DISPLAY / WAYLAND_DISPLAY)")
+        finally:
+            pygame.display.quit()
+        what = "the pointer moves" if kind == "mouse" else "the left/right arrow keys move"
+        note = (f"; display driver {driver} draws nowhere visible (no desktop session?)"
+                if driver in ("dummy", "offscreen") else f", display driver {driver}")
+        return say(True, f"pygame {pygame.version.ver}{note}; {what} the ball")
+    try:
+        device = make_device(spec, keyboard_speed=keyboard_speed, leap_range_mm=(lo, hi),
+                             leap_hand=leap_hand)
+    except (InputDeviceUnavailable, ValueError) as err:
+        return say(False, str(err))
+    try:
+        if kind == "file":
+            ts, xs = read_input_file(arg)
+            return say(True, f"{len(ts)} samples over {(ts[-1] - ts[0]) / 1e9:.3g} s, "
+                             f"x in [{min(xs):.3g}, {max(xs):.3g}]")
+        t_end = time.monotonic() + leap_wait_s
+        while time.monotonic() < t_end and not getattr(device, "frames", 0):
+            time.sleep(0.05)
+        frames = getattr(device, "frames", 0)
+        if not frames:
+            return say(False, f"connected to the Leap bindings, but no tracking frame in "
+                              f"{leap_wait_s:g} s: is the Ultraleap tracking service running, and "
+                              "the device plugged in?")
+        time.sleep(0.5)
+        hand = "a hand is tracked" if device.tracking else "no hand over the device right now"
+        return say(True, f"{device.frames} tracking frames from the Ultraleap service; {hand}")
+    finally:
+        device.close()
+
+
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.check:
+        return check_device(args.input, args.leap_range, args.leap_hand, args.keyboard_speed)
+    if args.participant is None:
+        parser.error("the following arguments are required: --participant/-p")
     from chronos_py.wire.zconfig import config_from_args
 
     from chronos_py.clients.gui.app import ParticipantApp
