@@ -262,6 +262,7 @@ def analyse_session(session: SessionData, *, window_s: float = DEFAULT_WINDOW_S,
         quest[c] = z.to_dict() | {"answers": len(ans), "unusable": len(ans) - len(usable)}
     return _clean({
         "group": session.group, "path": session.path, "session_id": session.session_id,
+        "input_devices": session.devices,
         "truncated": session.truncated, "truncation_reason": session.truncation_reason,
         "tick_dt": session.dt, "rho_window_s": window_s, "n_trials": len(session.trials),
         "n_incomplete_trials": len(all_trials) - len(session.trials),
@@ -325,7 +326,11 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
              "level (1 / options shown), one-sided (above chance).")
     L.append("")
     for fig in figures:
-        L += [f"![{Path(fig).stem}]({Path(fig).name})", ""]
+        if Path(fig).suffix != ".png":
+            continue
+        stem = Path(fig).stem
+        L += [f"![{stem}]({Path(fig).name})", "", f"*{FIGURE_CAPTIONS.get(stem, stem)}* "
+              f"(vector version: `{stem}.svg`)", ""]
     conds = _order_conditions([c for g in groups for c in g["conditions"]])
     if groups and conds:
         L += ["## Summary", "", "The paper's metric per condition, real mean (one-sided exact Wilcoxon p "
@@ -423,50 +428,21 @@ def render_markdown(groups: Sequence[dict], figures: Sequence[str] = ()) -> str:
     return "\n".join(L)
 
 
-def make_figures(groups: Sequence[dict], out_dir: str | Path) -> list[str]:
-    """The "experiment results" figure (one panel per group): the paper's metric per condition,
-    real (gold ⟨r⟩, orange ⟨ρ⟩) and synthetic (blue ⟨r⟩, teal ⟨ρ⟩), mean ± sd. Returns paths."""
-    import matplotlib
+def make_figures(groups: Sequence[dict], out_dir: str | Path, sessions: Sequence | None = None
+                 ) -> list[str]:
+    """The figures (PNG and SVG, :mod:`chronos_py.analysis.figures`); returns the paths."""
+    from .figures import make_figures as _make
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    return _make(groups, out_dir, sessions)
 
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = []
-    n = max(1, len(groups))
-    fig, axes = plt.subplots(1, n, figsize=(4.2 * n, 3.4), squeeze=False, sharey=True)
-    for ax, g in zip(axes[0], groups):
-        conds = list(g["conditions"])
-        xs = np.arange(len(conds))
-        series = [("real_mean", "real_std", "goldenrod", "real ⟨r⟩", -0.15),
-                  ("real_rho_mean", None, "darkorange", "real ⟨ρ⟩", -0.05),
-                  ("synthetic_mean", "synthetic_std", "tab:blue", "synthetic ⟨r⟩", 0.05),
-                  ("synthetic_rho_mean", "synthetic_rho_std", "teal", "synthetic ⟨ρ⟩", 0.15)]
-        for key, sd, color, label, off in series:
-            y = np.array([g["conditions"][c].get(key) if g["conditions"][c].get(key) is not None
-                          else np.nan for c in conds], dtype=float)
-            if key == "real_rho_mean":
-                e = np.array([g["conditions"][c].get("real_rho_std") or np.nan for c in conds], float)
-            else:
-                e = np.array([g["conditions"][c].get(sd) if sd and g["conditions"][c].get(sd) is not None
-                              else np.nan for c in conds], dtype=float)
-            if np.all(np.isnan(y)):
-                continue
-            ax.errorbar(xs + off, y, yerr=np.nan_to_num(e), fmt="o-", color=color, label=label,
-                        capsize=3, ms=4, lw=1)
-        ax.set_xticks(xs, [f"{c}\n({g['conditions'][c]['metric']})" for c in conds], fontsize=8)
-        ax.set_title(f"group {g['group']}", fontsize=9)
-        ax.set_ylim(0, 1.05)
-        ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("time average")
-    axes[0][0].legend(fontsize=7, loc="lower left")
-    fig.tight_layout()
-    p = out / "experiment_results.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    paths.append(str(p))
-    return paths
+
+FIGURE_CAPTIONS = {
+    "conditions": "The paper's order parameter per condition: every trial of the recorded session "
+                  "and every model replication a point, n stated under each condition.",
+    "r_of_t": "r_net(t) and r_tot(t) of every trial.",
+    "solo_frequencies": "Natural frequency per participant from the Solo trials.",
+    "questionnaire": "Detection of the avatar per condition against chance (1 / options shown).",
+}
 
 
 __all__ = ["analyse_session", "render_markdown", "make_figures", "coupling_segments",

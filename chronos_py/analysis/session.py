@@ -154,6 +154,7 @@ class SessionData:
     truncation_reason: str | None
     dt: float
     notes: list[str] = field(default_factory=list)
+    devices: list[str] = field(default_factory=list)  # input devices of the hand samples
 
     @property
     def group(self) -> str:
@@ -217,6 +218,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
     view_state: dict[int, tuple[str, int | None]] = {}
     controls: list[tuple[int, str, int | None]] = []
     answers_raw: list[dict] = []
+    devices: set[str] = set()
     solo_rec: dict[int, float] = {}
     trial_events: list[dict] = []
     want = [T_TRIAL_CONFIG, T_PHASES, T_AVATAR, T_HAND, T_VIEW, T_CONTROL, T_QUESTIONNAIRE,
@@ -238,6 +240,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
         elif t == T_HAND:
             hands.setdefault(int(d["participant"]), []).append(
                 (int(m.log_time_ns), int(d.get("client_time_ns") or 0), float(d["x"])))
+            devices.add(str(d.get("device") or "other"))
         elif t == T_AVATAR:
             avatar_by_tick[int(d["tick"])] = d
         elif t == T_VIEW:
@@ -421,7 +424,7 @@ def load_session(path: str | Path, alg1_params: PhaseEstimatorParams | None = No
     return SessionData(path=str(path), session_id=rec.session_id, metadata=dict(rec.metadata),
                        trials=trials, answers=answers, solo_frequency_recorded=solo_rec,
                        truncated=rec.truncated, truncation_reason=rec.truncation_reason, dt=dt,
-                       notes=notes)
+                       notes=notes, devices=sorted(devices))
 
 
 def _check_record(topic: str, d: dict) -> None:
@@ -529,7 +532,8 @@ def merge_sessions(parts: list[SessionData]) -> SessionData:
                        answers=list(answers.values()), solo_frequency_recorded=solo,
                        truncated=any(p.truncated for p in parts),
                        truncation_reason="; ".join(p.truncation_reason for p in parts if p.truncation_reason) or None,
-                       dt=first.dt, notes=notes + [f"merged {len(parts)} files of session {first.session_id}"])
+                       dt=first.dt, notes=notes + [f"merged {len(parts)} files of session {first.session_id}"],
+                       devices=sorted({d for p in parts for d in p.devices}))
 
 
 __all__ = ["Answer", "TrialData", "SessionData", "load_session", "merge_sessions", "AVATAR"]

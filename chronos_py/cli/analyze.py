@@ -8,7 +8,8 @@ and synthetic replications of every trial with it; one-way ANOVA synthetic vs re
 
 A folder argument analyses every ``*.mcap`` in it, one session = one group (the files of a resumed
 session, which share its session id, are merged: a trial cut by the kill counts once, finished). ``--out DIR`` writes
-``report.md``, ``analysis.json`` and ``experiment_results.png``; ``--json`` prints the same numbers
+``report.md``, ``analysis.json`` and the figures (PNG and SVG: conditions, r_of_t, solo_frequencies,
+questionnaire); ``--json`` prints the same numbers
 as JSON on stdout. Exit status 0; 2 on bad arguments, a file that is empty or not MCAP, or when no recording
 holds a trial (one line per problem; a recording without trials among others is left out).
 """
@@ -107,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     for s in loaded:
         by_sid.setdefault(s.session_id or s.path, []).append(s)
     groups: list[dict] = []
+    sessions = []
     skipped: list[str] = []
     for parts in by_sid.values():
         parts.sort(key=_part_number)
@@ -114,6 +116,7 @@ def main(argv: list[str] | None = None) -> int:
         if not session.trials:
             skipped.append(session.path)
             continue
+        sessions.append(session)
         groups.append(analyse_session(
             session, window_s=args.rho_window, n_replications=args.replications, seed=args.seed,
             sim_dt=args.sim_dt, coupling_source=args.coupling_source, jitter_std=args.jitter,
@@ -131,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         figs = []
         if not args.no_figures:
             try:
-                figs = make_figures(groups, out)
+                figs = make_figures(groups, out, sessions)
             except ImportError as exc:  # matplotlib comes with the viz extra
                 print(f"chronos-analyze: no figures ({exc}; install chronos-py[viz])", file=sys.stderr)
         (out / "report.md").write_text(render_markdown(groups, figs), encoding="utf-8")

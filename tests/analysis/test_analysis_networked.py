@@ -67,4 +67,4 @@ def test_analyze_cli_on_the_session(demo_recording, tmp_path):
         assert e["real_mean"] == pytest.approx(g["trials"][e["trials"][0]]["online"][e["metric"]], abs=1e-9)
         assert len(e["synthetic"]) == 2
     assert np.isfinite(g["coupling"]["c"])
-    assert (tmp_path / "report.md").exists() and (tmp_path / "experiment_results.png").exists()
+    assert (tmp_path / "report.md").exists() and (tmp_path / "conditions.png").exists()

@@ -88,7 +88,7 @@ def test_cli_json_and_report(simulated_recording, tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     g = out["groups"][0]
     assert g["n_trials"] == 12 and g["conditions"]["NA"]["n_trials"] == 2
-    assert (tmp_path / "experiment_results.png").stat().st_size > 10_000
+    assert (tmp_path / "conditions.png").stat().st_size > 10_000
     report = (tmp_path / "report.md").read_text()
     assert "| CA-RF | r_tot | 2 |" in report and "### Questionnaire" in report
     assert json.loads((tmp_path / "analysis.json").read_text()) == out
