@@ -67,13 +67,23 @@ class ExportResult:
         return any(f.truncated for f in self.files)
 
 
-class _Acc:
-    """Raw column values of one table from one file (types applied later)."""
+#: Rows gathered as Python values before they are typed into Arrow arrays (bounds the memory a
+#: long session takes: a Python int or float costs ~30 bytes, in Arrow 8).
+BATCH_ROWS = 1 << 16
 
-    def __init__(self, spec: TableSpec):
+
+class _Acc:
+    """Column values of one table from one file: Python lists, typed into Arrow every
+    BATCH_ROWS rows."""
+
+    def __init__(self, spec: TableSpec, bad: Counter):
         self.spec = spec
-        self.cols: dict[str, list] = {c.name: [] for c in spec.columns if c.source not in CONTEXT}
+        self.bad = bad
+        self.own = [c for c in spec.columns if c.source not in CONTEXT]
+        self.cols: dict[str, list] = {c.name: [] for c in self.own}
+        self.batches: list[dict] = []
         self.n = 0
+        self._pending = 0
         plain, elem, special = [], [], []
         for c in spec.columns:
             s = c.source
@@ -89,14 +99,17 @@ class _Acc:
                 plain.append((c.name, s))
         self._plain, self._elem, self._special = plain, elem, special
 
-    def add(self, d: dict, rec) -> None:
+    def add(self, d: dict, log_time: int, publish_time: int, sequence: int) -> None:
         cols = self.cols
         if self.spec.explode is None:
             for name, src in self._plain:
                 cols[name].append(d.get(src))
             for name, src in self._special:
-                cols[name].append(_special(d, rec, src))
+                cols[name].append(_special(d, log_time, publish_time, sequence, src))
             self.n += 1
+            self._pending += 1
+            if self._pending >= BATCH_ROWS:
+                self.flush()
             return
         key = d.get(self.spec.explode)
         k = len(key) if isinstance(key, list) else 0
@@ -110,17 +123,34 @@ class _Acc:
         for name, src in self._plain:
             cols[name].extend([d.get(src)] * k)
         for name, src in self._special:
-            cols[name].extend([_special(d, rec, src)] * k)
+            cols[name].extend([_special(d, log_time, publish_time, sequence, src)] * k)
         self.n += k
+        self._pending += k
+        if self._pending >= BATCH_ROWS:
+            self.flush()
+
+    def flush(self) -> None:
+        if self._pending or not self.batches:
+            self.batches.append({c.name: _array(self.cols[c.name], c, self.spec.name, self.bad)
+                                 for c in self.own})
+            self.cols = {c.name: [] for c in self.own}
+            self._pending = 0
+
+    def columns(self) -> dict:
+        """The typed columns gathered (pyarrow arrays), after a last flush."""
+        import pyarrow as pa
+
+        self.flush()
+        return {c.name: pa.concat_arrays([b[c.name] for b in self.batches]) for c in self.own}
 
 
-def _special(d: dict, rec, src: str):
+def _special(d: dict, log_time: int, publish_time: int, sequence: int, src: str):
     if src == "log_time_ns":
-        return rec.log_time
+        return log_time
     if src == "publish_time_ns":
-        return rec.publish_time
+        return publish_time
     if src == "sequence":
-        return rec.sequence
+        return sequence
     if src.startswith("@len:"):
         v = d.get(src[5:])
         return len(v) if isinstance(v, list) else None
@@ -128,57 +158,62 @@ def _special(d: dict, rec, src: str):
     return None if v is None else json.dumps(v, separators=(",", ":"), allow_nan=False, default=str)
 
 
+CONTEXT_TOPICS = frozenset({"/state", "/control", "/trial_config", "/trial"})
+
+
 def _read_file(path: Path, accs: dict[str, list[_Acc]], timeline: list, conditions: dict,
                undecodable: Counter) -> FileInfo:
     """Stream one recording into the accumulators; collect the state timeline and conditions."""
-    from mcap.records import Channel, Message, Metadata
-
-    from chronos_py.recording.reader import iter_records
+    from .mcapscan import scan
 
     info = FileInfo(path)
-    channels: dict[int, str] = {}
+    topic_of: dict[int, str] = {}
     controls: list = []
     states: list = []
     stats: dict = {}
     first = None
-    loads = json.loads
+    decode = json.JSONDecoder().decode  # str input: skips json.loads' encoding sniffing
+
+    def want(channel) -> bool:
+        topic_of[channel.id] = channel.topic
+        return channel.topic in accs or channel.topic in CONTEXT_TOPICS
+
     with open(path, "rb", buffering=1 << 20) as f:
-        for rec in iter_records(f, stats):
-            if isinstance(rec, Message):
-                topic = channels.get(rec.channel_id)
-                info.messages[topic] += 1
-                if first is None or rec.log_time < first:
-                    first = rec.log_time
-                targets = accs.get(topic)
-                ctx = topic in ("/state", "/control", "/trial_config", "/trial")
-                if targets is None and not ctx:
-                    continue
+        for item in scan(f, want, stats):
+            kind = item[0]
+            if kind == "message":
+                _, cid, seq, log_time, publish_time, data = item
+                topic = topic_of[cid]
+                if first is None or log_time < first:
+                    first = log_time
                 try:
-                    d = loads(rec.data)
+                    d = decode(data.decode("utf-8"))
                     if not isinstance(d, dict):
                         raise ValueError("not a JSON object")
-                except ValueError:
+                except ValueError:  # UnicodeDecodeError and JSONDecodeError alike
                     undecodable[topic] += 1
                     continue
+                targets = accs.get(topic)
                 if targets:
                     for acc in targets:
-                        acc.add(d, rec)
-                if ctx:
+                        acc.add(d, log_time, publish_time, seq)
+                if topic in CONTEXT_TOPICS:
                     if topic in ("/state", "/control"):
-                        t, s = d.get("server_time_ns"), d.get("state")
-                        if isinstance(t, int) and isinstance(s, str):
+                        t, st = d.get("server_time_ns"), d.get("state")
+                        if isinstance(t, int) and isinstance(st, str):
                             (states if topic == "/state" else controls).append(
-                                (t, s, d.get("trial_index")))
+                                (t, st, d.get("trial_index")))
                     elif isinstance(d.get("trial_index"), int) and isinstance(d.get("condition"), str):
                         conditions.setdefault(d["trial_index"], d["condition"])
-            elif isinstance(rec, Channel):
-                channels[rec.id] = rec.topic
-            elif isinstance(rec, Metadata) and rec.name == "session":
-                info.session_id = rec.metadata.get("session_id") or info.session_id
+            elif kind == "metadata" and item[1].name == "session":
+                md = item[1].metadata
+                info.session_id = md.get("session_id") or info.session_id
                 try:
-                    info.part = int(rec.metadata.get("part", info.part))
+                    info.part = int(md.get("part", info.part))
                 except (TypeError, ValueError):
                     pass
+    for cid, n in stats.get("messages", {}).items():
+        info.messages[topic_of.get(cid, f"<channel {cid}>")] += n
     timeline.extend(states or controls)
     info.first_log_time_ns = first
     info.truncated = bool(stats.get("truncated"))
@@ -232,41 +267,55 @@ def _array(values: list, col: Col, table: str, bad: Counter):
         return pa.array(out, type=typ)
 
 
-def _context(spec: TableSpec, cols: dict, timeline: list, conditions: dict, t0: int | None) -> None:
-    """Fill the ``@trial_index``, ``@state``, ``@condition``, ``@t_s`` columns from the time column."""
-    n = cols["__n"]
+def _context(spec: TableSpec, cols: dict, n: int, timeline: list, conditions: dict,
+             t0: int | None, part: int, file: str) -> None:
+    """Add the context columns (``@trial_index``, ``@state``, ``@condition``, ``@t_s``, ``@part``,
+    ``@file``) to ``cols`` (pyarrow arrays of one file), looked up at the spec's time column."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
     times = cols.get(spec.time)
-    tarr = None
-    if times is not None:
-        tarr = np.array([t if isinstance(t, int) else -1 for t in times], dtype=np.int64)
-    idx = None
-    if timeline and tarr is not None:
-        tl = np.array([t for t, _, _ in timeline], dtype=np.int64)
-        idx = np.searchsorted(tl, tarr, side="right") - 1
+    t = (pc.fill_null(times, -1).to_numpy(zero_copy_only=False).astype(np.int64)
+         if times is not None else np.full(n, -1, np.int64))
+    known = t >= 0
+    if timeline:
+        tl = np.array([e[0] for e in timeline], dtype=np.int64)
+        idx = np.searchsorted(tl, t, side="right") - 1
+        at = known & (idx >= 0)
+        idx = np.where(at, idx, 0)
+        tl_trial = np.array([e[2] if isinstance(e[2], int) else -1 for e in timeline], np.int64)
+        tl_state = np.array([e[1] for e in timeline], dtype=object)
+    else:
+        at = np.zeros(n, bool)
+        idx = np.zeros(n, np.int64)
+        tl_trial, tl_state = np.full(1, -1, np.int64), np.array([None], dtype=object)
     for c in spec.columns:
-        s = c.source
-        if s == "@trial_index":
-            if idx is None:
-                cols[c.name] = [None] * n
-            else:
-                cols[c.name] = [timeline[i][2] if i >= 0 and t >= 0 else None
-                                for i, t in zip(idx.tolist(), tarr.tolist())]
-        elif s == "@state":
-            if idx is None:
-                cols[c.name] = [None] * n
-            else:
-                cols[c.name] = [timeline[i][1] if i >= 0 and t >= 0 else None
-                                for i, t in zip(idx.tolist(), tarr.tolist())]
+        if c.source == "@trial_index":
+            ti = tl_trial[idx]
+            cols[c.name] = pa.array(ti, pa.int64(), mask=~(at & (ti >= 0)))
+        elif c.source == "@state":
+            cols[c.name] = pa.array(np.where(at, tl_state[idx], None), pa.string())
+        elif c.source == "@t_s":
+            ts = (t - (t0 or 0)) * 1e-9
+            cols[c.name] = pa.array(ts, pa.float64(), mask=~known if t0 is not None else np.ones(n, bool))
+        elif c.source == "@part":
+            cols[c.name] = pa.array(np.full(n, part, np.int64), pa.int64())
+        elif c.source == "@file":
+            cols[c.name] = pa.array([file] * n, pa.string())
     for c in spec.columns:
         if c.source == "@condition":
-            ti = cols.get("trial_index", [])
-            cols[c.name] = [conditions.get(i) if isinstance(i, int) else None for i in ti]
-        elif c.source == "@t_s":
-            if tarr is None or t0 is None:
-                cols[c.name] = [None] * n
-            else:
-                ts = (tarr - t0) * 1e-9
-                cols[c.name] = [float(v) if t >= 0 else None for v, t in zip(ts.tolist(), tarr.tolist())]
+            ti = cols.get("trial_index")
+            if ti is None or not conditions:
+                cols[c.name] = pa.nulls(n, pa.string())
+                continue
+            k = pc.fill_null(ti, -1).to_numpy(zero_copy_only=False).astype(np.int64)
+            names = np.array([None] * (max(conditions) + 2), dtype=object)
+            for i, name in conditions.items():
+                if i >= 0:
+                    names[i] = name
+            ok = (k >= 0) & (k < len(names) - 1)
+            cols[c.name] = pa.array(np.where(ok, names[np.where(ok, k, len(names) - 1)], None),
+                                    pa.string())
 
 
 def build_tables(paths: Iterable[str | Path], specs: Iterable[TableSpec] = TABLES):
@@ -282,8 +331,9 @@ def build_tables(paths: Iterable[str | Path], specs: Iterable[TableSpec] = TABLE
     conditions: dict[int, str] = {}
     undecodable: Counter = Counter()
     per_file: list[tuple[FileInfo, dict[str, _Acc]]] = []
+    bad: Counter = Counter()
     for p in paths:
-        by_name = {s.name: _Acc(s) for s in specs}
+        by_name = {s.name: _Acc(s, bad) for s in specs}
         accs: dict[str, list[_Acc]] = {}
         for a in by_name.values():
             accs.setdefault(a.spec.topic, []).append(a)
@@ -297,26 +347,16 @@ def build_tables(paths: Iterable[str | Path], specs: Iterable[TableSpec] = TABLE
     timeline.sort(key=lambda e: e[0])
     firsts = [i.first_log_time_ns for i, _ in per_file if i.first_log_time_ns is not None]
     t0 = min(firsts) if firsts else None
-    bad: Counter = Counter()
     tables = {}
     for spec in specs:
-        merged: dict[str, list] = {c.name: [] for c in spec.columns}
+        parts = []
         for info, accs in per_file:
             acc = accs[spec.name]
-            cols = dict(acc.cols)
-            n = acc.n
-            cols["__n"] = n
-            _context(spec, cols, timeline, conditions, t0)
-            for c in spec.columns:
-                if c.source == "@part":
-                    vals = [info.part] * n
-                elif c.source == "@file":
-                    vals = [info.path.name] * n
-                else:
-                    vals = cols[c.name]
-                merged[c.name].extend(vals)
-        arrays = [_array(merged[c.name], c, spec.name, bad) for c in spec.columns]
-        tab = pa.Table.from_arrays(arrays, names=[c.name for c in spec.columns])
+            cols = acc.columns()
+            _context(spec, cols, acc.n, timeline, conditions, t0, info.part, info.path.name)
+            parts.append(pa.Table.from_arrays([cols[c.name] for c in spec.columns],
+                                              names=[c.name for c in spec.columns]))
+        tab = pa.concat_tables(parts)
         if spec.sort and tab.num_rows:
             tab = tab.sort_by([(k, "ascending") for k in spec.sort])
         tables[spec.name] = tab
