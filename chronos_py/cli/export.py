@@ -2,8 +2,8 @@
 
 Export a recorded session as tidy tables for pandas, polars, R, PsychoPy or a spreadsheet: hand
 samples, per-tick phase estimates and order parameters, the avatar's state, trials and their
-set-up, questionnaire answers, Solo frequencies, clock probes and session events, one file per
-table, plus tables.json (columns and types) and dictionary.md (what every column means).
+set-up, questionnaire answers, Solo frequencies, participant information, operator actions,
+clock probes and session events, one file per table, plus tables.json (columns and types) and dictionary.md (what every column means).
 
 The files of one session - S.mcap and its resumptions S.resume1.mcap, ... (or a folder holding
 them) - are merged into one table set; the column ``part`` says which file a row came from. The

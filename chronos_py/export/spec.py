@@ -247,6 +247,37 @@ TABLES: tuple[TableSpec, ...] = (
          *_part()),
         sort=("server_time_ns", "participant")),
     TableSpec(
+        "participants", "/participant_info",
+        "Who each participant is, as the experimenter entered it before the first trial (never "
+        "sent to participants). The last row per participant is the one that holds. Rows = "
+        "`/participant_info` messages.",
+        (Col("participant", "int", "participant number"),
+         Col("subject_code", "str", "the lab's code for the person"),
+         Col("fields", "json", "the protocol's participant_fields by name (JSON object of strings)",
+             "@json:fields"),
+         Col("time_ns", "int", "server clock when it was entered (ns)"),
+         *_part()),
+        time="time_ns", sort=("time_ns", "participant")),
+    TableSpec(
+        "operator_events", "/operator",
+        "Every operator action the session applied (web console, terminal): start now, pause, "
+        "resume, repeat, skip, end. Rows = `/operator` messages.",
+        (Col("action", "str", "start | pause | resume | repeat | skip | end"),
+         Col("time_ns", "int", "server clock when the session applied it (ns)"),
+         Col("requested_ns", "int", "server clock when it was requested (ns)"),
+         Col("t_s", "float", "seconds since the session's first recorded message", "@t_s"),
+         Col("source", "str", "who asked: console, terminal, test, ..."),
+         Col("reason", "str", "the operator's reason (free text)"),
+         Col("state", "str", "the session's state when it was applied"),
+         Col("trial_index", "int", "the trial it concerns: the one repeated or skipped, else the "
+             "current one"),
+         *_ctx(trial_from_message=True),
+         Col("participants", "json", "start: the missing participants started without (JSON list)",
+             "@json:participants"),
+         Col("message", "str", "what the session did, in words"),
+         *_part()),
+        time="time_ns", sort=("time_ns",)),
+    TableSpec(
         "session_events", "/session",
         "Session state changes: waiting, started, resumed, finished, aborted. Rows = `/session` "
         "messages.",

@@ -191,3 +191,34 @@ def test_a_value_of_the_wrong_type_becomes_null_and_is_counted(tmp_path):
 def test_data_dictionary_in_docs_is_current():
     text = DOCS.read_text(encoding="utf-8")
     assert text[text.index(BEGIN) + len(BEGIN):text.index(END)].strip() == markdown().strip()
+
+
+def test_participant_information_and_operator_events(tmp_path):
+    """The runner's /participant_info and /operator channels, written with their own models."""
+    from chronos_py.protocol.records import OperatorRecord, ParticipantInfo, TrialEvent
+    from chronos_py.recording import Recorder
+
+    path = tmp_path / "desk.mcap"
+    t0 = 1_800_000_000_000_000_000
+    with Recorder(path, session_id="desk", flush_interval_s=0) as rec:
+        for p in (1, 2, 3):
+            rec.write("/participant_info", ParticipantInfo(
+                session_id="desk", participant=p, subject_code=f"S{p:03d}",
+                fields={"age": str(20 + p), "hand": "right"}, time_ns=t0 + p), t0 + p)
+        rec.write("/trial", TrialEvent(session_id="desk", trial_index=0, n_trials=2, condition="P",
+                                       event="countdown", time_ns=t0 + 10, block=0, repetition=0,
+                                       planned_duration_s=4.0), t0 + 10)
+        for k, action in enumerate(("pause", "resume", "repeat")):
+            rec.write("/operator", OperatorRecord(
+                session_id="desk", action=action, time_ns=t0 + 20 + k, requested_ns=t0 + 19 + k,
+                source="console", reason="a participant asked" if action == "pause" else "",
+                state="rest", trial_index=0, message=f"{action} applied"), t0 + 20 + k)
+    res = export_session([path], tmp_path / "out", "csv")
+    assert res.rows["participants"] == res.messages["/participant_info"] == 3
+    assert res.rows["operator_events"] == res.messages["/operator"] == 3
+    people = pd.read_csv(tmp_path / "out" / "participants.csv")
+    assert list(people.subject_code) == ["S001", "S002", "S003"]
+    assert json.loads(people.fields[1]) == {"age": "22", "hand": "right"}
+    ops = pd.read_csv(tmp_path / "out" / "operator_events.csv")
+    assert list(ops.action) == ["pause", "resume", "repeat"] and set(ops.condition) == {"P"}
+    assert ops.time_ns.dtype == np.int64 and ops.reason[0] == "a participant asked"
