@@ -91,7 +91,10 @@ def scan(f: IO[bytes], want: Callable[[Channel], bool], stats: dict) -> Iterator
                 pos += 8
                 if pos + rlen > len(body) or (rlen == 0 and usize):
                     raise _Cut("incomplete chunk")
-                data = _decompress(comp, body[pos:pos + rlen], usize)
+                try:
+                    data = _decompress(comp, body[pos:pos + rlen], usize)
+                except Exception as exc:  # noqa: BLE001 - zstd/lz4 errors are not ValueErrors
+                    raise _Cut(f"a chunk cannot be decompressed ({type(exc).__name__}: {exc})") from None
                 if ucrc and zlib.crc32(data) != ucrc:
                     raise _Cut("chunk CRC mismatch")
                 stats["chunks"] += 1

@@ -155,7 +155,22 @@ def _special(d: dict, log_time: int, publish_time: int, sequence: int, src: str)
         v = d.get(src[5:])
         return len(v) if isinstance(v, list) else None
     v = d.get(src[6:])
-    return None if v is None else json.dumps(v, separators=(",", ":"), allow_nan=False, default=str)
+    if v is None:
+        return None
+    try:
+        return json.dumps(v, separators=(",", ":"), allow_nan=False, default=str)
+    except ValueError:  # NaN / infinity inside: null, as JSON has no such numbers
+        return json.dumps(_finite_json(v), separators=(",", ":"), default=str)
+
+
+def _finite_json(v):
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, list):
+        return [_finite_json(x) for x in v]
+    if isinstance(v, dict):
+        return {k: _finite_json(x) for k, x in v.items()}
+    return v
 
 
 CONTEXT_TOPICS = frozenset({"/state", "/control", "/trial_config", "/trial"})

@@ -222,3 +222,24 @@ def test_participant_information_and_operator_events(tmp_path):
     ops = pd.read_csv(tmp_path / "out" / "operator_events.csv")
     assert list(ops.action) == ["pause", "resume", "repeat"] and set(ops.condition) == {"P"}
     assert ops.time_ns.dtype == np.int64 and ops.reason[0] == "a participant asked"
+
+
+def test_a_corrupt_chunk_ends_the_export_there_and_says_so(tmp_path):
+    from mcap.reader import make_reader
+
+    from chronos_py.analysis.simulated_session import write_simulated_session
+
+    good = write_simulated_session(tmp_path / "s.mcap", seed=4, conditions=("P", "CA"), trial_s=1.0,
+                                   rest_s=0.2)
+    data = bytearray(good.read_bytes())
+    with open(good, "rb") as f:
+        chunks = make_reader(f).get_summary().chunk_indexes
+    c = chunks[len(chunks) // 2]
+    data[c.chunk_start_offset + c.chunk_length - 40] ^= 0xFF  # inside the compressed records
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    full = export_session([good], tmp_path / "a", "parquet")
+    cut = export_session([bad], tmp_path / "b", "parquet")
+    assert not full.truncated and cut.truncated and cut.files[0].truncation_reason
+    assert 0 < cut.rows["hand_samples"] < full.rows["hand_samples"]
+    assert cut.rows["hand_samples"] == cut.messages["/hand"]  # every message read is a row
