@@ -243,3 +243,24 @@ def test_a_corrupt_chunk_ends_the_export_there_and_says_so(tmp_path):
     assert not full.truncated and cut.truncated and cut.files[0].truncation_reason
     assert 0 < cut.rows["hand_samples"] < full.rows["hand_samples"]
     assert cut.rows["hand_samples"] == cut.messages["/hand"]  # every message read is a row
+
+
+def test_the_shared_demo_recording_exports_every_message(demo_recording, tmp_path):
+    """The README's demo session (tests/conftest.py): per table, rows = the MCAP summary's
+    message count of its channel (phases: one row per participant of each message)."""
+    from mcap.reader import make_reader
+
+    with open(demo_recording, "rb") as f:
+        summary = make_reader(f).get_summary()
+    by_topic = {summary.channels[cid].topic: n
+                for cid, n in summary.statistics.channel_message_counts.items()}
+    res = export_session([demo_recording], tmp_path / "out", "parquet")
+    want = expected_rows(RecordingReader(demo_recording, typed=False))
+    for t in TABLES:
+        assert res.messages.get(t.topic, 0) == by_topic.get(t.topic, 0), t.topic
+        assert res.rows[t.name] == want[t.name], t.name
+    assert res.rows["hand_samples"] == by_topic["/hand"] > 1000 and not res.truncated
+    h = pd.read_parquet(tmp_path / "out" / "hand_samples.parquet")
+    trial = h[h.state == "trial"]
+    assert set(trial.condition) == {"Solo", "P", "CA", "NA", "CA-RC", "CA-RF"}
+    assert (trial.device == "synthetic").all()
