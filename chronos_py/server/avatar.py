@@ -8,6 +8,11 @@ tick with Δt = the tick period instead (the original Chronos' deployed CA did t
 logged whenever the policy's Δt differs from the step the server runs. The naive and fixed
 avatars step once per tick (the naive coefficient is defined per 25 ms step).
 
+Each tick the avatar is shown as it was stepped, during the previous tick, on that tick's
+estimates (forward Euler needs nothing newer): :meth:`AvatarHost.step` keeps the state it
+reaches for :meth:`AvatarHost.shown_next`, and a tick that does not step the avatar drops it
+(:meth:`AvatarHost.rest`).
+
 Avatar phase: dθ_a/dt = ω_a + gain Σ_{j observed} sin(θ_j − θ_a), gain = c / (number observed)
 with ``degree`` normalization (the deployed avatar), c with ``none``, c / n_humans with
 ``group_size``. Position x_a = A cos θ_a, A the averaged half-cycle amplitudes of the observed
@@ -18,6 +23,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,9 +33,13 @@ from chronos_py.core.observation import extrapolate, tick_velocity
 from chronos_py.core.phase_estimation import averaged_amplitudes, phase_to_position
 from chronos_py.wire.messages import X_LIMIT
 
-from .trial import AvatarSpec
+from .realtime import freeze_long_lived_objects
+from .trial import AvatarSpec, Routing, TrialSpec
 
 log = logging.getLogger("chronos.server.avatar")
+
+
+POLICY_WARMUP_CALLS = 5  # TorchScript's profiling executor optimizes on the first calls
 
 
 @dataclass
@@ -96,6 +106,7 @@ class AvatarHost:
         self.omega = float(getattr(self.controller, "omega_a", np.zeros(1))[0])
         self._acc = 0.0
         self._prev_theta: np.ndarray | None = None
+        self._next: AvatarStep | None = None  # the state the last step reached, shown next
 
     def _gain(self, n_obs: int) -> float:
         c = float(self.spec.coupling)
@@ -125,6 +136,15 @@ class AvatarHost:
         a_pos, a_neg = averaged_amplitudes(amp_pos, amp_neg, m if m.any() else None)
         x = float(phase_to_position(self.theta, a_pos, a_neg, limit=X_LIMIT))
         return AvatarStep(self.theta, self.omega, x, float(a_pos), float(a_neg), 0)
+
+    def shown_next(self, amp_pos: np.ndarray, amp_neg: np.ndarray, amp_mask: np.ndarray) -> AvatarStep:
+        """The avatar as the next views show it: the state its last :meth:`step` reached, or its
+        current state (:meth:`shown`) when the last tick did not step it."""
+        return self._next if self._next is not None else self.shown(amp_pos, amp_neg, amp_mask)
+
+    def rest(self) -> None:
+        """A tick that does not step the avatar: the next views show its current state."""
+        self._next = None
 
     def step(self, theta_h: np.ndarray, observed: np.ndarray, amp_pos: np.ndarray,
              amp_neg: np.ndarray, amp_mask: np.ndarray) -> AvatarStep:
@@ -163,4 +183,73 @@ class AvatarHost:
         elif k and getattr(self.controller, "last_xi", None) is not None:
             # a lead avatar: xi = [arg q_a, 1 - |q_a|, omega_hat, delta (, g)] of the last substep
             out.xi = [float(v) for v in np.asarray(self.controller.last_xi)[0]]
+        self._next = out
         return out
+
+
+class PolicyCache:
+    """The TorchScript policies loaded in this process, and the last controller of each
+    delay-compensating policy (one with ``continue_from``), whose adapted lead the next trial
+    with that policy starts from: the people's reaction delays do not change between the trials
+    of a session."""
+
+    def __init__(self):
+        self._policies: dict[str, object] = {}
+        self.lead_memory: dict[str, object] = {}
+
+    def load(self, policy: str):
+        """Load (and warm up) a policy once; importing torch and the first TorchScript calls take
+        seconds and hold the GIL, so a session loads its policies before it starts."""
+        pol = self._policies.get(policy)
+        if pol is None:
+            _, pol = load_policy_controller(policy)
+            xi = np.zeros((1, pol.input_dim), np.float32)
+            for _ in range(POLICY_WARMUP_CALLS):
+                pol.q_values(xi)
+            self._policies[policy] = pol
+            freeze_long_lived_objects()  # torch's objects: out of the collector's full scans
+        return pol
+
+    def controller(self, policy: str, initial_omega: float):
+        """(a new controller of ``policy``, the policy); a delay-compensating one continues from
+        the last controller of the same policy."""
+        pol = self.load(policy)
+        ctrl = pol.make_controller(initial_omega=initial_omega)
+        if hasattr(ctrl, "continue_from"):
+            prev = self.lead_memory.get(policy)
+            if prev is not None:
+                ctrl.continue_from(prev)
+            self.lead_memory[policy] = ctrl
+        return ctrl, pol
+
+
+class AvatarSetup(NamedTuple):
+    """A trial's avatar (None without one) and what its TrialConfig record says about it."""
+
+    host: AvatarHost | None
+    policy: str | None  # the policy's path, for a CA avatar
+    policy_dt: float | None
+    substeps: int  # per tick, nominal
+
+
+def make_avatar(spec: TrialSpec, routing: Routing, tick_dt: float, integration: str,
+                policies: PolicyCache) -> AvatarSetup:
+    """The avatar of ``spec`` (its controller from ``policies`` for a CA avatar), told the
+    trial's graph when its controller is model-based."""
+    av = spec.avatar
+    if av is None:
+        return AvatarSetup(None, None, None, 1)
+    ctrl = policy_dt = policy_name = None
+    if av.kind == "ca":
+        if not av.policy:
+            raise ValueError("a CA avatar needs a policy (path or bundled name)")
+        ctrl, pol = policies.controller(av.policy, av.initial_omega)
+        policy_dt = float(pol.dt)
+        policy_name = str(getattr(pol, "path", av.policy))
+    host = AvatarHost(av, tick_dt, len(spec.participants), controller=ctrl, policy_dt=policy_dt,
+                      integration=integration)
+    if ctrl is not None and hasattr(ctrl, "bind_coupling"):
+        # a model-based avatar is told the graph and its own gains (it fits the rest)
+        observes = set(routing.avatar_observes)
+        ctrl.bind_coupling(host.coupling_matrix(spec.matrix(), [p in observes for p in spec.participants]))
+    return AvatarSetup(host, policy_name, policy_dt, max(1, round(tick_dt / host.step_dt)))

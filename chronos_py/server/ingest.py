@@ -1,7 +1,7 @@
 """Input gate for hand samples: validation, identity, ordering, rate limit; counted and logged once.
 
-Pure logic (time passed in, no I/O besides logging), used from the Zenoh callback thread under
-the coordinator's lock. Each rejection has a *kind*:
+Pure logic (time passed in, no I/O besides logging), used from the ingest thread under the
+staging's gate lock. Each rejection has a *kind*:
 
 - decode faults of :func:`chronos_py.wire.decode`: ``malformed_json``, ``invalid`` (wrong types,
   missing or unknown fields), ``non_finite`` (NaN/inf), ``out_of_range`` (|x| > 5, bad ids),
@@ -58,6 +58,11 @@ class InputGate:
             self._logged.add(kind)
             log.warning("rejected input (%s) on %s: %s  [logged once per kind; counted]", kind, key, detail)
         return WireError(kind, key, detail)
+
+    def instance_of(self, pid: int) -> int | None:
+        """The client instance whose samples are accepted for ``pid`` (None: unknown)."""
+        st = self._p.get(pid)
+        return None if st is None else st.instance
 
     def forget(self, pid: int) -> None:
         """The participant left: a returning client may start again at any seq / new instance."""

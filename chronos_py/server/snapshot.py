@@ -7,7 +7,10 @@ threads take that reference and never a lock the tick needs; a snapshot is immut
 
 from __future__ import annotations
 
+import math
+from collections import deque
 from dataclasses import dataclass, field
+from typing import Callable
 
 
 @dataclass(frozen=True, slots=True)
@@ -56,3 +59,59 @@ class CoordinatorSnapshot:
     r_history: tuple[tuple[int, float, float], ...]
     participants: tuple[ParticipantSnapshot, ...]
     rejected_by_kind: dict[str, int] = field(default_factory=dict)
+
+
+HISTORY_EVERY_NS = 250_000_000  # r_history: one point per this much server time
+HISTORY_POINTS = 7200  # at most this many (half an hour of a trial)
+
+
+class SnapshotBuilder:
+    """Builds the snapshots in the tick thread from figures the coordinator's parts already hold;
+    keeps the decimated order-parameter history of the current trial."""
+
+    def __init__(self, session: str):
+        self.session = session
+        self._history: deque = deque(maxlen=HISTORY_POINTS)
+        self._history_tuple: tuple = ()
+        self._last_point_ns: int | None = None
+
+    def new_trial(self) -> None:
+        """The order-parameter history starts over."""
+        self._history.clear()
+        self._history_tuple = ()
+        self._last_point_ns = None
+
+    def build(self, *, t_ns: int, state: str, trial_index: int | None, tick: int, missed_deadlines: int,
+              r: tuple[float, float], rows: dict[int, int], samples_hz: list[float], amplitude: list[float],
+              present: tuple[int, ...], present_since: dict[int, int],
+              clock: dict[int, tuple[int | None, int | None]], rejections: dict,
+              identity: Callable[[int], tuple[int | None, str | None]],
+              rejected_by_kind: dict[str, int]) -> CoordinatorSnapshot:
+        """``rows``: pid -> index into ``samples_hz`` / ``amplitude``; ``clock``: pid -> (last RTT,
+        best offset) ns; ``rejections``: pid -> (count, last kind); ``identity(pid)``: (client
+        instance, device)."""
+        r_net, r_tot = r
+        if state == "trial" and (self._last_point_ns is None or t_ns - self._last_point_ns >= HISTORY_EVERY_NS):
+            self._history.append((t_ns, r_net, r_tot))
+            self._history_tuple = tuple(self._history)
+            self._last_point_ns = t_ns
+        present_set = set(present)
+        participants = []
+        for pid in sorted(present_set.union(rows)):
+            row = rows.get(pid)
+            rtt, offset = clock.get(pid, (None, None))
+            rejected = rejections.get(pid)
+            instance, device = identity(pid)
+            participants.append(ParticipantSnapshot(
+                pid=pid, present=pid in present_set, present_since_ns=present_since.get(pid, 0),
+                instance=None if instance is None else str(instance),
+                rtt_ms=math.nan if rtt is None else rtt / 1e6,
+                offset_ms=math.nan if offset is None else offset / 1e6,
+                samples_hz=0.0 if row is None else samples_hz[row],
+                amplitude_2s=math.nan if row is None else amplitude[row],
+                rejected=rejected[0] if rejected else 0, last_rejection=rejected[1] if rejected else None,
+                device=device))
+        return CoordinatorSnapshot(t_ns=t_ns, session=self.session, state=state, trial_index=trial_index,
+                                   tick=tick, missed_deadlines=missed_deadlines, r_net=r_net, r_tot=r_tot,
+                                   r_history=self._history_tuple, participants=tuple(participants),
+                                   rejected_by_kind=rejected_by_kind)

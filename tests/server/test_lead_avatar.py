@@ -54,11 +54,11 @@ def test_lead_carries_over_between_trials(port, tmp_path):
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=0, avatar=spec))
             coord.set_state("trial", 0)
             run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
-            first = coord._lead_memory[path]
+            first = coord.policies.lead_memory[path]
             assert first.t > 1.0 and abs(float(first.lead[0]) - PARAMS.lead0) > 1e-6  # the lead moved
             lead_after_first = float(first.lead[0])
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=1, avatar=spec))
-            second = coord._lead_memory[path]
+            second = coord.policies.lead_memory[path]
             assert second is not first
             assert float(second.lead[0]) == pytest.approx(lead_after_first, abs=0.05)
             assert second.t > first.t - 0.1  # the dither and the estimate continue (not t = 0)
@@ -90,7 +90,7 @@ def test_a_plan_policy_is_told_the_trial_graph_and_plans_on_the_server(port, tmp
             coord.apply_trial(TrialSpec(participants=(1, 2, 3, 4), graph="path", trial_index=0, avatar=spec))
             coord.set_state("trial", 0)
             run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
-            ctrl = coord._lead_memory[path]
+            ctrl = coord.policies.lead_memory[path]
             K = ctrl._K
             # the path 1-2-3-4 among the humans, then the avatar's own gain to each of them
             np.testing.assert_array_equal(K[:4, :4], [[0, 1, 0, 0], [1, 0, 1, 0], [0, 1, 0, 1], [0, 0, 1, 0]])

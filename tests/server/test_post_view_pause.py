@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-import chronos_py.server.coordinator as mod
+import chronos_py.server.participants as mod
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
@@ -19,7 +19,7 @@ def test_the_pause_follows_the_views_and_precedes_the_rest_of_the_tick(port, mon
     marks = []  # per tick: (views handed to Zenoh, the estimator's step starts), monotonic ns
     with Coordinator(session="t", zenoh_config=router_config(port), post_view_pause_ms=pause_ms) as coord:
         coord.pause_within_ns = 10**12  # pause at every tick, however slowly this machine runs the views
-        publish, estimate = coord._publish_views, mod.estimator_step
+        publish, estimate = coord.views.publish, mod.estimator_step
 
         def spy_publish(*a, **kw):
             out = publish(*a, **kw)
@@ -31,7 +31,7 @@ def test_the_pause_follows_the_views_and_precedes_the_rest_of_the_tick(port, mon
                 marks[-1][1] = time.monotonic_ns()
             return estimate(*a, **kw)
 
-        coord._publish_views = spy_publish
+        coord.views.publish = spy_publish
         monkeypatch.setattr(mod, "estimator_step", spy_estimate)
         clients = [ScriptedClient(port, p) for p in (1, 2, 3)]
         try:
