@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -35,6 +35,11 @@ from chronos_py.wire.messages import X_LIMIT
 
 from .realtime import freeze_long_lived_objects
 from .trial import AvatarSpec, Routing, TrialSpec
+
+if TYPE_CHECKING:
+    from chronos_py.core.phase_estimation import PhaseEstimatorState
+
+    from .participants import TrialRows
 
 log = logging.getLogger("chronos.server.avatar")
 
@@ -253,3 +258,30 @@ def make_avatar(spec: TrialSpec, routing: Routing, tick_dt: float, integration: 
         observes = set(routing.avatar_observes)
         ctrl.bind_coupling(host.coupling_matrix(spec.matrix(), [p in observes for p in spec.participants]))
     return AvatarSetup(host, policy_name, policy_dt, max(1, round(tick_dt / host.step_dt)))
+
+
+class ActiveTrial(NamedTuple):
+    """The trial in force: its routing, its avatar (None without one), its participants' rows."""
+
+    routing: Routing
+    host: AvatarHost | None
+    members: "TrialRows"
+    member_ids: frozenset[int]
+
+    def shown(self, est: "PhaseEstimatorState", live: np.ndarray) -> AvatarStep | None:
+        """The avatar as the next views show it (None without one), its amplitude from the live
+        participants' estimates ``est``."""
+        rows = self.members.rows
+        if self.host is None or not len(rows):
+            return None
+        return self.host.shown_next(est.amp_p_pos[rows], est.amp_p_neg[rows], self.members.amplitude & live[rows])
+
+    def step_avatar(self, est: "PhaseEstimatorState", live: np.ndarray, shown: AvatarStep | None) -> None:
+        """The avatar's step to the next tick on this tick's estimates, if this tick showed it."""
+        if shown is not None:
+            rows, m = self.members.rows, self.members
+            lv = live[rows]
+            self.host.step(est.theta[rows], m.observed & lv, est.amp_p_pos[rows], est.amp_p_neg[rows],
+                           m.amplitude & lv)
+        elif self.host is not None:
+            self.host.rest()

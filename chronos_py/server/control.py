@@ -17,15 +17,17 @@ from typing import Callable, NamedTuple
 
 from chronos_py.wire import keys
 from chronos_py.wire.codec import WireError, decode, encode
-from chronos_py.wire.messages import (Admission, AnswerAck, ClockPing, ClockPong, ControlEvent, HandSample,
-                                      Presence, QuestionnaireAnswer, QuestionnairePrompt, QuestionOption)
-from chronos_py.wire.records import LatencySample
+from chronos_py.wire.messages import (TRIAL_STATES, Admission, AnswerAck, ClockPing, ClockPong, ControlEvent,
+                                      HandSample, Presence, QuestionnaireAnswer, QuestionnairePrompt,
+                                      QuestionOption)
+from chronos_py.wire.records import LatencySample, StateChange
 
 from .clock import ClockStats
 from .sink import SinkPump
 
 log = logging.getLogger("chronos.server")
 
+TOPIC_STATE = "/state"  # the StateChange records
 RESEND_NS = 1_000_000_000  # control events, admissions and open prompts are re-sent this often
 PING_FORGET_NS = 10_000_000_000  # a ping unanswered this long is forgotten
 DEFAULT_QUESTION = "Do you think a virtual player played with you? Click the ball, or none."
@@ -75,6 +77,7 @@ class ControlPlane:
         self._present_sorted: tuple[int, ...] | None = None  # cache, reset on presence changes
         self._present_since: dict[int, int] = {}
         self._admission: dict[int, Admission] = {}
+        self._state, self._trial_index = "waiting", None
         self._control = ControlEvent(state="waiting", server_time_ns=now_ns())
         self._control_dirty = True
         self._last_control_ns = 0
@@ -151,9 +154,17 @@ class ControlPlane:
         return {p: (c.last_rtt_ns, c.best_offset_ns) for p, c in list(self._clock_stats.items())}
 
     # ------------------------------------------------------------------ session state
-    def announce(self, state: str, now: int, *, trial_index, n_trials, trial_id, condition, starts_at_ns,
-                 until_ns, expected, message: str) -> ControlEvent:
-        """The new session state's control event: broadcast at the next tick and every second."""
+    def state(self) -> tuple[str, int | None]:
+        """(session state, trial index)."""
+        with self._lock:
+            return self._state, self._trial_index
+
+    def set_state(self, state: str, now: int, *, trial_index, n_trials, trial_id, condition, starts_at_ns,
+                  until_ns, expected, message: str) -> tuple[ControlEvent, bool]:
+        """Enter ``state`` (recorded; broadcast at the next tick and every second). Returns its
+        control event and whether a trial (state "trial" of another trial index) starts."""
+        if state not in TRIAL_STATES:
+            raise ValueError(f"unknown state {state!r} (one of {', '.join(TRIAL_STATES)})")
         with self._lock:
             ev = ControlEvent(state=state, server_time_ns=now, trial_index=trial_index,
                               n_trials=n_trials, trial_id=trial_id, condition=condition,
@@ -161,9 +172,13 @@ class ControlPlane:
                               ends_at_ns=until_ns, present=sorted(self._present),
                               expected=expected if expected is not None else self._control.expected,
                               message=message or None)
-            self._control = ev
+            starts = state == "trial" and (self._state != "trial" or trial_index != self._trial_index)
+            self._state, self._trial_index, self._control = state, trial_index, ev
             self._control_dirty = True
-        return ev
+        self._sink.put(keys.TOPIC_CONTROL, ev, now)
+        self._sink.put(TOPIC_STATE, StateChange(state=state, server_time_ns=now, trial_index=trial_index,
+                                                     ends_at_ns=until_ns), now)
+        return ev, starts
 
     # ------------------------------------------------------------------ the tick's side
     def handle_events(self, now: int, trial_running: bool, trial_members: set[int]) -> PresenceChanges:

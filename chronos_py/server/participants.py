@@ -110,8 +110,8 @@ class ParticipantTable:
         self._pending_client_ns[rows] = batch.client_ns
         b = self._bucket_at(now_ns)
         self._b_count[b, rows] += batch.n_samples
-        self._b_low[b, rows] = np.minimum(self._b_low[b, rows], batch.x_low)
-        self._b_high[b, rows] = np.maximum(self._b_high[b, rows], batch.x_high)
+        self._b_low[b, rows] = np.minimum(self._b_low[b, rows], batch.x)
+        self._b_high[b, rows] = np.maximum(self._b_high[b, rows], batch.x)
 
     def pending(self) -> np.ndarray:
         """(n,) bool: rows with a sample since the last :meth:`estimate`."""
@@ -141,6 +141,13 @@ class ParticipantTable:
             dt_arg = dts if self.params.centre_time_constant_s is None else self.dt
             self.est = estimator_step(self.est, self.x, dt_arg, self.params, active=active)
         return Tick(active, rows)
+
+    def estimates(self) -> dict[int, tuple[float, float, float, float]]:
+        """pid -> (x, theta, amp_pos, amp_neg) of the last tick (read from any thread)."""
+        e, x = self.est, self.x  # before the rows: a row added meanwhile is left out, not half read
+        n = min(len(x), len(e.theta))
+        return {p: (float(x[r]), float(e.theta[r]), float(e.amp_p_pos[r]), float(e.amp_p_neg[r]))
+                for p, r in list(self.rows.items()) if r < n}
 
     def trial_rows(self, routing: Routing) -> TrialRows:
         """The rows of ``routing``'s participants (every one must have a row)."""
@@ -179,8 +186,9 @@ class ParticipantTable:
         return int(k % N_BUCKETS)
 
     def window_figures(self, now_ns: int) -> tuple[list[float], list[float]]:
-        """Per row: accepted samples per second and half the peak-to-peak range of the accepted
-        positions, both over the last ``WINDOW_NS`` (NaN amplitude before any sample)."""
+        """Per row, over the last ``WINDOW_NS``: accepted samples per second, and half the
+        peak-to-peak range of the positions taken (the latest of each row at each take, which at
+        one sample per tick is every sample; NaN before any)."""
         self._bucket_at(now_ns)
         span_s = (WINDOW_NS + now_ns % BUCKET_NS) * 1e-9
         rate = self._b_count.sum(axis=0) / span_s
@@ -198,6 +206,16 @@ class TrialOrder:
         self._lock = threading.Lock()
         self._sum = np.zeros(2)
         self._n = 0
+
+    def update(self, table: ParticipantTable, members: TrialRows | None, live: np.ndarray,
+               avatar_theta: float | None, counted: bool) -> tuple[float, float]:
+        """This tick's (r_net, r_tot) (NaN when undefined), added to the mean when ``counted``."""
+        r = table.order(members, live, avatar_theta) if members is not None and len(members.rows) else None
+        if r is None:
+            return math.nan, math.nan
+        if counted:
+            self.add(*r)
+        return r
 
     def reset(self) -> None:
         with self._lock:

@@ -10,6 +10,7 @@ from chronos_py.core.phase_estimation import PhaseEstimatorState
 from chronos_py.wire.records import AvatarState, PhaseEstimates, SlotAssignment, TickStats, TrialConfig
 
 from .avatar import AvatarSetup, AvatarStep
+from .clock import TickPacer
 from .trial import Routing, TrialSpec
 
 
@@ -52,9 +53,12 @@ def avatar_state(k: int, now: int, kind: str, shown: AvatarStep) -> AvatarState:
                        action=shown.action, delta_omega=shown.delta_omega, q_values=shown.q_values, xi=shown.xi)
 
 
-def tick_stats(now: int, tick: int, missed: int, lateness: list, processing: list, rejected_total: int) -> TickStats:
-    """The last second's pacing: ``lateness`` and ``processing`` (ns) of its ticks."""
-    return TickStats(server_time_ns=now, tick=tick, missed_deadlines=missed,
+def tick_stats(now: int, tick: int, pacer: TickPacer | None, processing_ns, last: int,
+               rejected_total: int) -> TickStats:
+    """The pacing of the ``last`` ticks: their lateness and processing times (ns)."""
+    lateness = list(pacer.lateness)[-last:] if pacer else []
+    processing = list(processing_ns)[-last:]
+    return TickStats(server_time_ns=now, tick=tick, missed_deadlines=pacer.missed if pacer else 0,
                      late_p99_ns=int(np.percentile(lateness, 99)) if lateness else 0,
                      processing_p99_ns=int(np.percentile(processing, 99)) if processing else 0,
                      rejected_total=rejected_total)

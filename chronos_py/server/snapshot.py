@@ -10,7 +10,6 @@ from __future__ import annotations
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Callable
 
 
 @dataclass(frozen=True, slots=True)
@@ -81,15 +80,15 @@ class SnapshotBuilder:
         self._history_tuple = ()
         self._last_point_ns = None
 
-    def build(self, *, t_ns: int, state: str, trial_index: int | None, tick: int, missed_deadlines: int,
-              r: tuple[float, float], rows: dict[int, int], samples_hz: list[float], amplitude: list[float],
-              present: tuple[int, ...], present_since: dict[int, int],
-              clock: dict[int, tuple[int | None, int | None]], rejections: dict,
-              identity: Callable[[int], tuple[int | None, str | None]],
-              rejected_by_kind: dict[str, int]) -> CoordinatorSnapshot:
-        """``rows``: pid -> index into ``samples_hz`` / ``amplitude``; ``clock``: pid -> (last RTT,
-        best offset) ns; ``rejections``: pid -> (count, last kind); ``identity(pid)``: (client
-        instance, device)."""
+    def build(self, t_ns: int, state: str, trial_index: int | None, tick: int, missed_deadlines: int,
+              r: tuple[float, float], table, control, staging) -> CoordinatorSnapshot:
+        """The snapshot at server time ``t_ns`` from the coordinator's figures and those of its
+        participant ``table`` (rows, windowed rates and amplitudes), ``control`` plane (presence,
+        clock probes) and ingest ``staging`` (rejections, client identities)."""
+        samples_hz, amplitude = table.window_figures(t_ns)
+        rows, present = table.rows, control.present_sorted()
+        present_since, clock, rejections = control.present_since(), control.clock_figures(), staging.rejections()
+        identity = staging.identity
         r_net, r_tot = r
         if state == "trial" and (self._last_point_ns is None or t_ns - self._last_point_ns >= HISTORY_EVERY_NS):
             self._history.append((t_ns, r_net, r_tot))
@@ -114,4 +113,4 @@ class SnapshotBuilder:
         return CoordinatorSnapshot(t_ns=t_ns, session=self.session, state=state, trial_index=trial_index,
                                    tick=tick, missed_deadlines=missed_deadlines, r_net=r_net, r_tot=r_tot,
                                    r_history=self._history_tuple, participants=tuple(participants),
-                                   rejected_by_kind=rejected_by_kind)
+                                   rejected_by_kind=dict(staging.gate.counts))

@@ -41,8 +41,6 @@ class SampleBatch(NamedTuple):
     client_ns: np.ndarray  # (m,) its client timestamp
     recv_ns: np.ndarray  # (m,) its server receipt time
     n_samples: np.ndarray  # (m,) how many samples each row had accepted since the last drain
-    x_low: np.ndarray  # (m,) the lowest and highest accepted position since the last drain
-    x_high: np.ndarray
 
 
 class Rejections(NamedTuple):
@@ -74,9 +72,7 @@ class IngestStaging:
         self._x = np.zeros(0)
         self._client_ns = np.zeros(0, dtype=np.int64)
         self._recv_ns = np.zeros(0, dtype=np.int64)
-        self._n_new = np.zeros(0, dtype=np.int64)
-        self._x_low = np.zeros(0)
-        self._x_high = np.zeros(0)
+        self._n_new: list[int] = []  # per row: samples accepted since the last drain (0 unless staged)
         self._staged = np.zeros(0, dtype=bool)
         self._unrowed: dict[int, tuple[float, int, int]] = {}  # pid -> (x, client ns, receipt ns)
         self._rejections: dict[int, Rejections] = {}
@@ -114,15 +110,13 @@ class IngestStaging:
             self._x = np.append(self._x, 0.0)
             self._client_ns = np.append(self._client_ns, np.int64(0))
             self._recv_ns = np.append(self._recv_ns, np.int64(0))
-            self._n_new = np.append(self._n_new, np.int64(0))
-            self._x_low = np.append(self._x_low, np.inf)
-            self._x_high = np.append(self._x_high, -np.inf)
+            self._n_new.append(0)
             self._staged = np.append(self._staged, False)
             early = self._unrowed.pop(pid, None)
             if early is not None:
                 x, client_ns, recv_ns = early
                 self._x[row], self._client_ns[row], self._recv_ns[row] = x, client_ns, recv_ns
-                self._n_new[row], self._x_low[row], self._x_high[row] = 1, x, x
+                self._n_new[row] = 1
                 self._staged[row] = True
 
     def new_participants(self) -> list[int]:
@@ -136,12 +130,10 @@ class IngestStaging:
             rows = np.flatnonzero(self._staged)
             if not rows.size:
                 return _EMPTY
+            n_new, self._n_new = self._n_new, [0] * len(self._n_new)
             batch = SampleBatch(rows, self._x[rows], self._client_ns[rows], self._recv_ns[rows],
-                                self._n_new[rows], self._x_low[rows], self._x_high[rows])
+                                np.asarray(n_new, dtype=np.int64)[rows])
             self._staged[rows] = False
-            self._n_new[rows] = 0
-            self._x_low[rows] = np.inf
-            self._x_high[rows] = -np.inf
         return batch
 
     def forget(self, pid: int) -> None:
@@ -200,10 +192,6 @@ class IngestStaging:
                 self._recv_ns[r] = recv
                 self._staged[r] = True
                 self._n_new[r] += 1
-                if x < self._x_low[r]:
-                    self._x_low[r] = x
-                if x > self._x_high[r]:
-                    self._x_high[r] = x
             else:
                 self._unrowed[pid] = (x, s.client_time_ns, recv)
         if self._devices.get(pid) != s.device:
@@ -225,4 +213,4 @@ class IngestStaging:
             self._on_taken(key, payload, recv)
 
 
-_EMPTY = SampleBatch(*(np.zeros(0, dtype=t) for t in (np.int64, float, np.int64, np.int64, np.int64, float, float)))
+_EMPTY = SampleBatch(*(np.zeros(0, dtype=t) for t in (np.int64, float, np.int64, np.int64, np.int64)))

@@ -19,6 +19,8 @@ import numpy as np
 from chronos_py.wire import keys
 from chronos_py.wire.viewbuf import ViewBlock, ball_texts, fixed_x, view_head, view_prefix, view_suffix
 
+from .realtime import QuietWindow
+from .sink import SinkPump, lazy_view_record
 from .trial import AVATAR, Routing
 
 BALL_STATES = ("countdown", "trial")
@@ -39,7 +41,9 @@ class PreparedView:
     balls: bytes  # without a block: the balls written out
 
     def payload(self, head: bytes) -> bytes:
-        return self.block.payload(self.row) if self.block is not None else self.prefix + head + self.balls + self.suffix
+        if self.block is not None:
+            return self.block.payload(self.row)
+        return self.prefix + head + self.balls + self.suffix
 
 
 @dataclass
@@ -65,12 +69,19 @@ class PreparedViews:
     def has_balls(self) -> bool:
         return self.x_text is not None
 
+    def holds(self, routing: Routing | None, present: tuple[int, ...], state: tuple[str, int | None], n: int) -> bool:
+        """Whether these views still fit the trial's ``routing``, the ``present`` participants
+        (the same object), the (state, trial index) and the ``n`` rows."""
+        return (self.routing is routing and self.present is present and (self.state, self.trial_index) == state
+                and len(self.live) == n)
+
 
 class ViewWriter:
     """Owns the view publishers and the trial's view layout (slot order, blocks, payload ends)."""
 
-    def __init__(self):
+    def __init__(self, window: QuietWindow, sink: SinkPump | None):
         self.counts: Counter = Counter()
+        self._window, self._sink = window, sink  # sink: where the View records go (None: not recorded)
         self._z = None
         self._session_id = ""
         self._publishers: dict[int, object] = {}
@@ -171,10 +182,11 @@ class ViewWriter:
             block.fill(x_text, np.asarray(js))
         return done
 
-    def publish(self, prep: PreparedViews, k: int, view_ns: int, patched) -> tuple[list[bytes], int, int]:
+    def publish(self, prep: PreparedViews, k: int, view_ns: int, patched, now: int) -> tuple[int, int]:
         """Put every prepared view for tick ``k`` (``view_ns``: the time the views carry): the
         payloads built ahead for this tick where nothing changed since, else the prepared parts
-        around this tick's head. Returns (the payloads, monotonic ns of the first put, of the end)."""
+        around this tick's head. Ends the quiet window, then queues the View records (log time
+        ``now``). Returns the monotonic ns of the first put and of the last put's end."""
         views = prep.views
         if prep.payloads is not None and prep.k == k:
             head, payloads, zpayloads = prep.head, prep.payloads, prep.zpayloads
@@ -189,8 +201,12 @@ class ViewWriter:
             for v, payload in zip(views, payloads):
                 v.publisher.put(payload)
         t_end = time.monotonic_ns()
+        self._window.release()
         self.counts["views_sent"] += len(payloads)
-        return payloads, t_puts, t_end
+        if self._sink is not None:
+            for payload in payloads:
+                self._sink.put(keys.TOPIC_VIEW, lazy_view_record(payload), now)
+        return t_puts, t_end
 
     def _balls(self, pid: int, x_text: np.ndarray, live_ext: np.ndarray, all_live: bool) -> tuple:
         """(block, row, balls) of ``pid``'s view: its block's row when every ball it shows is
