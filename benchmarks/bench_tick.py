@@ -2,7 +2,8 @@
 
 Tick pacing of the coordinator at 40 Hz: lateness of each tick's wake-up against its absolute
 deadline (p50 / p99 / max), missed deadlines, the server processing time (tick start -> the
-last view handed to Zenoh) and the whole tick's work (also records and periodic traffic), with N synthetic
+last view handed to Zenoh) and the whole tick's work (also records and periodic traffic), and the
+cost of building the observers' snapshot (``Coordinator.latest_snapshot``, every 4th tick), with N synthetic
 humans (chronos-synth, another process) connected over Zenoh on loopback and a naive avatar.
 Baseline in the same run: a bare pacer loop (same TickPacer, no work, no network) for the same
 time, immediately before. Prints the ratio of the p99 lateness (coordinator / bare) and the
@@ -85,11 +86,15 @@ def main(argv=None) -> int:
             coord.pacer.lateness = type(coord.pacer.lateness)(maxlen=int(args.seconds * args.hz) + 100)
             coord.proc_ns = type(coord.proc_ns)(maxlen=int(args.seconds * args.hz) + 100)
             coord.views_ns = type(coord.views_ns)(maxlen=int(args.seconds * args.hz) + 100)
+            snap_ns = getattr(coord, "snapshot_ns", None)  # absent in coordinators without snapshots
+            if snap_ns is not None:
+                snap_ns.clear()
             time.sleep(args.seconds)
             late = np.asarray(coord.pacer.lateness, float)
             proc = np.asarray(coord.proc_ns, float)
             views = np.asarray(coord.views_ns, float)
             missed = coord.pacer.missed - missed0
+            snaps = np.asarray(snap_ns if snap_ns is not None else [], float)
             accepted = coord.gate.accepted
         finally:
             synth.terminate()
@@ -103,6 +108,9 @@ def main(argv=None) -> int:
         "late_max_ms": pct(late, 100) / 1e6, "missed_deadlines": int(missed),
         "proc_p50_ms": pct(proc, 50) / 1e6, "proc_p99_ms": pct(proc, 99) / 1e6,
         "views_p50_ms": pct(views, 50) / 1e6, "views_p99_ms": pct(views, 99) / 1e6,
+        "snapshots": int(snaps.size), "snapshot_mean_ms": float(snaps.mean()) / 1e6 if snaps.size else float("nan"),
+        "snapshot_p99_ms": pct(snaps, 99) / 1e6,
+        "snapshot_per_tick_ms": float(snaps.sum()) / 1e6 / max(late.size, 1),
         "load_avg_1min": os.getloadavg()[0],
         "samples_accepted": int(accepted),
     }
@@ -120,6 +128,9 @@ def main(argv=None) -> int:
               f"whole tick p50 {res['proc_p50_ms']:.3f} ms p99 {res['proc_p99_ms']:.3f} ms  "
               f"(load average {res['load_avg_1min']:.1f})")
         print(f"  ratio (p99 lateness, coordinator / bare): {res['ratio_p99_vs_bare']:.2f}")
+        if res["snapshots"]:
+            print(f"  snapshot: {res['snapshots']} built, mean {res['snapshot_mean_ms']:.3f} ms, p99 "
+                  f"{res['snapshot_p99_ms']:.3f} ms, {res['snapshot_per_tick_ms']:.4f} ms per tick on average")
     return 0
 
 

@@ -101,21 +101,15 @@ class ClockStats:
     window: int = 20
     rtts: deque = field(default_factory=lambda: deque(maxlen=20))
     offsets: deque = field(default_factory=lambda: deque(maxlen=20))
+    best_offset_ns: int | None = None  # of the probe with the smallest RTT in the window
+    last_rtt_ns: int | None = None
 
     def add(self, t0: int, t1: int, t2: int, t3: int) -> tuple[int, int, int, int]:
+        """Add one probe; (its RTT, its offset, the window's smallest RTT, that probe's offset)."""
         rtt = (t3 - t0) - (t2 - t1)
         off = ((t1 - t0) + (t2 - t3)) // 2
         self.rtts.append(rtt)
         self.offsets.append(off)
         i = int(np.argmin(self.rtts))
+        self.best_offset_ns, self.last_rtt_ns = int(self.offsets[i]), int(rtt)
         return int(rtt), int(off), int(self.rtts[i]), int(self.offsets[i])
-
-    @property
-    def best_offset_ns(self) -> int | None:
-        if not self.rtts:
-            return None
-        return int(self.offsets[int(np.argmin(self.rtts))])
-
-    @property
-    def last_rtt_ns(self) -> int | None:
-        return int(self.rtts[-1]) if self.rtts else None

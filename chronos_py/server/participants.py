@@ -186,13 +186,14 @@ class ParticipantTable:
         return int(k % N_BUCKETS)
 
     def window_figures(self, now_ns: int) -> tuple[list[float], list[float]]:
-        """Per row, over the last ``WINDOW_NS``: accepted samples per second, and half the
+        """Per row, over the ``WINDOW_NS`` of whole buckets before the current one (so the figures
+        change only when a bucket completes): accepted samples per second, and half the
         peak-to-peak range of the positions taken (the latest of each row at each take, which at
         one sample per tick is every sample; NaN before any)."""
-        self._bucket_at(now_ns)
-        span_s = (WINDOW_NS + now_ns % BUCKET_NS) * 1e-9
-        rate = self._b_count.sum(axis=0) / span_s
-        low, high = self._b_low.min(axis=0), self._b_high.max(axis=0)
+        current = self._bucket_at(now_ns)
+        done = [b for b in range(N_BUCKETS) if b != current]
+        rate = self._b_count[done].sum(axis=0) / (WINDOW_NS * 1e-9)
+        low, high = self._b_low[done].min(axis=0), self._b_high[done].max(axis=0)
         with np.errstate(invalid="ignore"):
             amp = np.where(high >= low, 0.5 * (high - low), math.nan)
         return rate.tolist(), amp.tolist()

@@ -73,6 +73,7 @@ class SnapshotBuilder:
         self._history: deque = deque(maxlen=HISTORY_POINTS)
         self._history_tuple: tuple = ()
         self._last_point_ns: int | None = None
+        self._participants: dict[int, tuple[tuple, ParticipantSnapshot]] = {}  # pid -> (its fields, it)
 
     def new_trial(self) -> None:
         """The order-parameter history starts over."""
@@ -96,21 +97,25 @@ class SnapshotBuilder:
             self._last_point_ns = t_ns
         present_set = set(present)
         participants = []
+        cache = self._participants
         for pid in sorted(present_set.union(rows)):
             row = rows.get(pid)
             rtt, offset = clock.get(pid, (None, None))
             rejected = rejections.get(pid)
             instance, device = identity(pid)
-            participants.append(ParticipantSnapshot(
-                pid=pid, present=pid in present_set, present_since_ns=present_since.get(pid, 0),
-                instance=None if instance is None else str(instance),
-                rtt_ms=math.nan if rtt is None else rtt / 1e6,
-                offset_ms=math.nan if offset is None else offset / 1e6,
-                samples_hz=0.0 if row is None else samples_hz[row],
-                amplitude_2s=math.nan if row is None else amplitude[row],
-                rejected=rejected[0] if rejected else 0, last_rejection=rejected[1] if rejected else None,
-                device=device))
+            fields = (pid, pid in present_set, present_since.get(pid, 0), None if instance is None else str(instance),
+                      math.nan if rtt is None else rtt / 1e6, math.nan if offset is None else offset / 1e6,
+                      0.0 if row is None else samples_hz[row], math.nan if row is None else amplitude[row],
+                      rejected[0] if rejected else 0, rejected[1] if rejected else None, device)
+            cached = cache.get(pid)
+            if cached is not None and cached[0] == fields:  # unchanged: the same (immutable) object
+                participants.append(cached[1])
+            else:
+                snap = ParticipantSnapshot(*fields)
+                cache[pid] = (fields, snap)
+                participants.append(snap)
         return CoordinatorSnapshot(t_ns=t_ns, session=self.session, state=state, trial_index=trial_index,
                                    tick=tick, missed_deadlines=missed_deadlines, r_net=r_net, r_tot=r_tot,
                                    r_history=self._history_tuple, participants=tuple(participants),
                                    rejected_by_kind=dict(staging.gate.counts))
+
