@@ -76,6 +76,7 @@ class ControlPlane:
         self._present: set[int] = set()
         self._present_sorted: tuple[int, ...] | None = None  # cache, reset on presence changes
         self._present_since: dict[int, int] = {}
+        self.presence_version = 0  # counts the presence changes
         self._admission: dict[int, Admission] = {}
         self._state, self._trial_index = "waiting", None
         self._control = ControlEvent(state="waiting", server_time_ns=now_ns())
@@ -246,6 +247,7 @@ class ControlPlane:
         if present == was:
             return
         self._present_since[pid] = recv
+        self.presence_version += 1
         self._sink.put(keys.TOPIC_PRESENCE, Presence(participant=pid, present=present, server_time_ns=recv), recv)
         if present:
             changes.joined.append(pid)

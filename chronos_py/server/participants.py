@@ -185,6 +185,11 @@ class ParticipantTable:
             self._bucket = k
         return int(k % N_BUCKETS)
 
+    @staticmethod
+    def window_index(now_ns: int) -> int:
+        """Which bucket of the observers' window ``now_ns`` falls in (the figures change with it)."""
+        return now_ns // BUCKET_NS
+
     def window_figures(self, now_ns: int) -> tuple[list[float], list[float]]:
         """Per row, over the ``WINDOW_NS`` of whole buckets before the current one (so the figures
         change only when a bucket completes): accepted samples per second, and half the

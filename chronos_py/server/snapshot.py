@@ -66,7 +66,12 @@ HISTORY_POINTS = 7200  # at most this many (half an hour of a trial)
 
 class SnapshotBuilder:
     """Builds the snapshots in the tick thread from figures the coordinator's parts already hold;
-    keeps the decimated order-parameter history of the current trial."""
+    keeps the decimated order-parameter history of the current trial.
+
+    The participants' entries are rebuilt when their window figures move (every bucket of the
+    participant table's window), when presence changes, when an input is rejected or a row is
+    added; between those, a snapshot reuses the previous one's entries (their clock probes and
+    client identities are then up to one bucket old)."""
 
     def __init__(self, session: str):
         self.session = session
@@ -74,6 +79,8 @@ class SnapshotBuilder:
         self._history_tuple: tuple = ()
         self._last_point_ns: int | None = None
         self._participants: dict[int, tuple[tuple, ParticipantSnapshot]] = {}  # pid -> (its fields, it)
+        self._entries: tuple[ParticipantSnapshot, ...] = ()
+        self._entries_key: tuple | None = None  # what the entries were built from
 
     def new_trial(self) -> None:
         """The order-parameter history starts over."""
@@ -86,15 +93,24 @@ class SnapshotBuilder:
         """The snapshot at server time ``t_ns`` from the coordinator's figures and those of its
         participant ``table`` (rows, windowed rates and amplitudes), ``control`` plane (presence,
         clock probes) and ingest ``staging`` (rejections, client identities)."""
-        samples_hz, amplitude = table.window_figures(t_ns)
-        rows, present = table.rows, control.present_sorted()
-        present_since, clock, rejections = control.present_since(), control.clock_figures(), staging.rejections()
-        identity = staging.identity
         r_net, r_tot = r
         if state == "trial" and (self._last_point_ns is None or t_ns - self._last_point_ns >= HISTORY_EVERY_NS):
             self._history.append((t_ns, r_net, r_tot))
             self._history_tuple = tuple(self._history)
             self._last_point_ns = t_ns
+        key = (table.window_index(t_ns), len(table), control.presence_version, staging.rejection_version)
+        if key != self._entries_key:
+            self._entries, self._entries_key = self._participant_entries(t_ns, table, control, staging), key
+        return CoordinatorSnapshot(t_ns=t_ns, session=self.session, state=state, trial_index=trial_index,
+                                   tick=tick, missed_deadlines=missed_deadlines, r_net=r_net, r_tot=r_tot,
+                                   r_history=self._history_tuple, participants=self._entries,
+                                   rejected_by_kind=staging.rejected_by_kind())
+
+    def _participant_entries(self, t_ns: int, table, control, staging) -> tuple[ParticipantSnapshot, ...]:
+        samples_hz, amplitude = table.window_figures(t_ns)
+        rows, present = table.rows, control.present_sorted()
+        present_since, clock, rejections = control.present_since(), control.clock_figures(), staging.rejections()
+        identity = staging.identity
         present_set = set(present)
         participants = []
         cache = self._participants
@@ -114,8 +130,5 @@ class SnapshotBuilder:
                 snap = ParticipantSnapshot(*fields)
                 cache[pid] = (fields, snap)
                 participants.append(snap)
-        return CoordinatorSnapshot(t_ns=t_ns, session=self.session, state=state, trial_index=trial_index,
-                                   tick=tick, missed_deadlines=missed_deadlines, r_net=r_net, r_tot=r_tot,
-                                   r_history=self._history_tuple, participants=tuple(participants),
-                                   rejected_by_kind=dict(staging.gate.counts))
+        return tuple(participants)
 

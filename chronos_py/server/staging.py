@@ -76,6 +76,7 @@ class IngestStaging:
         self._staged = np.zeros(0, dtype=bool)
         self._unrowed: dict[int, tuple[float, int, int]] = {}  # pid -> (x, client ns, receipt ns)
         self._rejections: dict[int, Rejections] = {}
+        self.rejection_version = 0  # counts the rejections attributed to a participant
         self._devices: dict[int, str] = {}
 
     # ------------------------------------------------------------------ lifecycle
@@ -144,6 +145,10 @@ class IngestStaging:
     def rejections(self) -> dict[int, Rejections]:
         return dict(self._rejections)
 
+    def rejected_by_kind(self) -> dict[str, int]:
+        """Every rejected input by kind, attributed to a participant or not."""
+        return dict(self.gate.counts)
+
     def identity(self, pid: int) -> tuple[int | None, str | None]:
         """(client instance, input device) of ``pid``'s accepted samples (None: not known)."""
         return self.gate.instance_of(pid), self._devices.get(pid)
@@ -209,6 +214,7 @@ class IngestStaging:
         if pid is not None:
             before = self._rejections.get(pid)
             self._rejections[pid] = Rejections((before.count if before else 0) + 1, err.kind)
+            self.rejection_version += 1
         if err.kind == "duplicate_participant":
             self._on_taken(key, payload, recv)
 
