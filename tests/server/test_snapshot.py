@@ -13,7 +13,7 @@ from chronos_py.wire import keys
 
 from server_helpers import ScriptedClient, client_config, router_config, run_clients, wait_for
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]  # asserts a 40 Hz rate
 
 
 def _by_pid(snap: CoordinatorSnapshot) -> dict:
