@@ -89,6 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
                         "taken from the command line. Without it the server runs UNAUTHENTICATED")
     p.add_argument("-v", "--verbose", action="store_true")
+    from chronos_py.console.cli import add_console_args
+    add_console_args(p)
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
     return p
 
@@ -170,6 +172,8 @@ def main(argv: list[str] | None = None) -> int:
             synth_ids = parse_participants(args.synthetic)
         if args.session is not None:
             keys.check_session(args.session)
+        from chronos_py.console.cli import check_console_args, open_console
+        check_console_args(args)
     except ValueError as e:
         print(f"chronos-server: {e}", file=sys.stderr)
         return 2
@@ -227,6 +231,7 @@ def main(argv: list[str] | None = None) -> int:
 
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     synth = None
+    console = None
     recorder = None
     live = None
     rc = 0
@@ -257,6 +262,7 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"LISTENING {listen[0]}", flush=True)
             else:
                 print(f"CONNECTED {', '.join(connect)}", flush=True)
+            console = open_console(args, coord, None, security.secrets)
             if plan is None and recorder is not None:
                 print(f"recording to {recorder.path}", flush=True)
             if synth_ids:
@@ -285,6 +291,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
         rc = 2 if type(e).__name__ == "PolicyError" else 1  # a bad --policy is a usage error
     finally:
+        if console is not None:
+            console.close()
         if synth is not None:
             try:
                 synth.wait(5)

@@ -15,10 +15,10 @@ from chronos_py.security.acl import build_router_acl, participant_rules
 from chronos_py.security.config import (UNAUTHENTICATED_BANNER, RouterSecurity, apply_client_auth,
                                         refuse_secrets_in_cfg, resolve_secrets_path)
 from chronos_py.security.preflight import PreflightError, check_recording_dir
-from chronos_py.security.secrets import (SECRETS_ENV, Account, MultiAccount, Secrets, SecretsError,
+from chronos_py.security.secrets import (SECRETS_ENV, Account, ConsoleAccess, MultiAccount, Secrets, SecretsError,
                                          generate_secrets, load_credentials, load_secrets)
 
 __all__ = ["build_router_acl", "participant_rules", "UNAUTHENTICATED_BANNER", "RouterSecurity",
-           "apply_client_auth", "refuse_secrets_in_cfg", "resolve_secrets_path", "PreflightError",
+           "apply_client_auth", "refuse_secrets_in_cfg", "resolve_secrets_path", "PreflightError", "ConsoleAccess",
            "check_recording_dir", "SECRETS_ENV", "Account", "MultiAccount", "Secrets", "SecretsError",
            "generate_secrets", "load_credentials", "load_secrets"]

@@ -64,7 +64,8 @@ def main(argv: list[str] | None = None) -> int:
             s = generate_secrets(_ids(args.participants), multi_user=args.multi_user or None)
             _write_private(Path(args.out), s.model_dump(mode="json"), args.force)
             print(f"wrote {args.out}: {len(s.participants)} participant accounts"
-                  + (f" + '{args.multi_user}' for all" if args.multi_user else "") + " (mode 0600)")
+                  + (f" + '{args.multi_user}' for all" if args.multi_user else "")
+                  + " + the console token (mode 0600)")
         else:
             acc = load_secrets(args.secrets).for_participant(args.participant)
             _write_private(Path(args.out), {"user": acc.user, "password": acc.password}, args.force)

@@ -11,6 +11,8 @@ A secrets file is YAML (keep it mode 0600, outside the repository)::
       2: {user: p2, password: "..."}
     multi:                  # optional: one account acting for several participants
       - {user: synth, password: "...", participants: [1, 2, 3, 4, 5]}
+    console:                # optional: the web console's access token (else a fresh one per run)
+      token: "long random string"
 
 The server reads the whole file (``chronos-server --secrets FILE`` or the ``CHRONOS_SECRETS``
 environment variable); a participant's machine only needs its own entry (the same format with a
@@ -30,7 +32,7 @@ from typing import Annotated
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-__all__ = ["Account", "MultiAccount", "Secrets", "SecretsError", "load_secrets", "load_credentials",
+__all__ = ["Account", "MultiAccount", "ConsoleAccess", "Secrets", "SecretsError", "load_secrets", "load_credentials",
            "SECRETS_ENV", "generate_secrets"]
 
 SECRETS_ENV = "CHRONOS_SECRETS"
@@ -70,6 +72,13 @@ class MultiAccount(Account):
     participants: list[Annotated[int, Field(ge=1, le=9999)]] = Field(min_length=1)
 
 
+class ConsoleAccess(BaseModel):
+    """The experimenter's web console token (url-safe characters, at least 24)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+    token: str = Field(min_length=24, max_length=256, pattern=r"^[A-Za-z0-9_\-]+$", repr=False)
+
+
 class Secrets(BaseModel):
     """The accounts of a session (see the module docstring for the file format)."""
 
@@ -77,6 +86,7 @@ class Secrets(BaseModel):
     server: Account | None = None
     participants: dict[Annotated[int, Field(ge=1, le=9999)], Account] = Field(default_factory=dict)
     multi: list[MultiAccount] = Field(default_factory=list)
+    console: ConsoleAccess | None = None
 
     @model_validator(mode="after")
     def _unique_users(self) -> "Secrets":
@@ -204,7 +214,8 @@ def load_credentials(path: str | os.PathLike, participants: list[int] | None = N
 
 def generate_secrets(pids: list[int], *, rng_bytes=os.urandom, multi_user: str | None = "synth") -> Secrets:
     """A fresh secrets set: ``p<N>`` accounts for ``pids`` (+ a ``multi`` account covering them
-    all, named ``multi_user``), passwords of 24 random url-safe characters from ``rng_bytes``."""
+    all, named ``multi_user``), passwords of 24 random url-safe characters from ``rng_bytes``,
+    and a console token of 32."""
     import base64
 
     def pw() -> str:
@@ -212,4 +223,6 @@ def generate_secrets(pids: list[int], *, rng_bytes=os.urandom, multi_user: str |
 
     parts = {p: Account(user=f"p{p}", password=pw()) for p in pids}
     multi = [MultiAccount(user=multi_user, password=pw(), participants=sorted(pids))] if multi_user else []
-    return Secrets(server=Account(user="chronos-server", password=pw()), participants=parts, multi=multi)
+    token = base64.urlsafe_b64encode(rng_bytes(24)).decode("ascii")
+    return Secrets(server=Account(user="chronos-server", password=pw()), participants=parts, multi=multi,
+                   console=ConsoleAccess(token=token))
