@@ -1,7 +1,7 @@
 """chronos-server's console options (``--console HOST:PORT``, ``--no-console``) and its start.
 
 On by default at 127.0.0.1:8080. When that default port is taken (another session on the same
-computer), the next free one of 8081-8099 is used and said so; an address given with
+computer), the next free one of 8081-8099 (else any free port) is used and said so; an address given with
 ``--console`` that cannot be bound is an error. The token is the secrets file's
 ``console.token`` when ``--secrets`` gives one, else a fresh random one.
 """
@@ -13,7 +13,7 @@ import sys
 
 from chronos_py.console.server import DEFAULT_HOST, DEFAULT_PORT, ConsoleServer, parse_hostport
 
-FALLBACK_PORTS = range(DEFAULT_PORT + 1, DEFAULT_PORT + 20)
+FALLBACK_PORTS = (*range(DEFAULT_PORT + 1, DEFAULT_PORT + 20), 0)
 
 
 def add_console_args(p: argparse.ArgumentParser) -> None:
@@ -33,13 +33,14 @@ def check_console_args(args) -> tuple[str, int] | None:
     return parse_hostport(args.console) if args.console else (DEFAULT_HOST, DEFAULT_PORT)
 
 
-def open_console(args, coord, desk=None, secrets=None, *, stream=None) -> ConsoleServer | None:
-    """Start the console over ``coord`` (and ``desk``), print its ``CONSOLE`` line; None with
-    --no-console. ``secrets``: the loaded Secrets (its ``console.token``, if any)."""
+def open_console(args, coord, desk=None, secrets=None, *, stream=None, err=None) -> ConsoleServer | None:
+    """Start the console over ``coord`` (and ``desk``), print its ``CONSOLE`` line on ``stream``
+    (stdout) and a non-loopback warning on ``err`` (stderr); None with --no-console.
+    ``secrets``: the loaded Secrets (its ``console.token``, if any)."""
     where = check_console_args(args)
     if where is None:
         return None
-    stream = stream or sys.stdout
+    stream, err = stream or sys.stdout, err or sys.stderr
     token = secrets.console.token if secrets is not None and secrets.console is not None else None
     host, port = where
     ports = [port] if args.console else [port, *FALLBACK_PORTS]
@@ -52,7 +53,9 @@ def open_console(args, coord, desk=None, secrets=None, *, stream=None) -> Consol
                 raise
             continue
         if i > 0:
-            print(f"console: port {port} is in use; serving on {console.port}", file=stream, flush=True)
+            print(f"console: port {port} is in use; serving on {console.port}", file=err, flush=True)
         print(console.banner(), file=stream, flush=True)
+        if console.warning():
+            print(console.warning(), file=err, flush=True)
         return console
     return None

@@ -117,13 +117,16 @@ class ConsoleServer:
         return is_loopback(self.host)
 
     def banner(self) -> str:
-        """The ``CONSOLE <url>`` line, plus a warning line when the address is not loopback."""
-        line = f"CONSOLE {self.url}"
-        if not self.loopback:
-            line += (f"\nWARNING: the console listens on {self.host}, not loopback: anyone who can "
-                     "reach this address and has the token can steer the session (the token travels "
-                     "unencrypted over plain HTTP)")
-        return line
+        """The ``CONSOLE <url>`` line."""
+        return f"CONSOLE {self.url}"
+
+    def warning(self) -> str | None:
+        """What to say when the address is not loopback (None when it is)."""
+        if self.loopback:
+            return None
+        return (f"WARNING: the console listens on {self.host}, not loopback: anyone who can reach "
+                "this address and has the token can steer the session (the token travels "
+                "unencrypted over plain HTTP)")
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "ConsoleServer":

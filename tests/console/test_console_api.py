@@ -121,26 +121,32 @@ def test_participant_information(console, desk):
 
 
 def test_floods_are_rate_limited(desk):
+    # slow refills, so that a loaded machine's slow requests cannot refill the bucket meanwhile
     snap = snapshot()
-    with ConsoleServer(snapshot=lambda: snap, desk=desk, now_ns=lambda: T0, port=0, rate_hz=5.0,
-                       burst=10.0, post_rate_hz=1.0, post_burst=3.0) as c:
+
+    def limited(**kw):
+        return ConsoleServer(snapshot=lambda: snap, desk=desk, now_ns=lambda: T0, port=0, **kw)
+
+    with limited(rate_hz=0.5, burst=10.0) as c:
         base = f"http://127.0.0.1:{c.port}"
         codes = [http(base + "/api/state", token=c.token)[0] for _ in range(30)]
         assert codes[:10] == [200] * 10 and codes.count(429) >= 15, codes
         got, body = http(base + "/api/state", token=c.token)
         assert got == 429 and "too many requests" in body["error"]
-        time.sleep(1.0)  # the bucket refills
+        time.sleep(2.5)  # the bucket refills
         assert http(base + "/api/state", token=c.token)[0] == 200
+        # unauthenticated floods are limited too (a token cannot be guessed at full speed)
+        codes = [http(base + "/api/state", token="guess")[0] for _ in range(10)]
+        assert set(codes) == {429}
+    with limited(post_rate_hz=0.2, post_burst=3.0) as c:
         # POSTs have their own, smaller bucket; a refused one changes nothing
-        time.sleep(2.0)
+        base = f"http://127.0.0.1:{c.port}"
         codes = [http(base + "/api/control", method="POST", body={"action": "skip"}, token=c.token)[0]
                  for _ in range(8)]
-        assert codes[:3] == [200] * 3 and 429 in codes[3:], codes
+        assert codes[:3] == [200] * 3 and codes.count(429) >= 4, codes
         assert len(desk.requests) == codes.count(200)
-        # unauthenticated floods are limited too (a token cannot be guessed at full speed)
-        time.sleep(2.0)
-        codes = [http(base + "/api/state", token="guess")[0] for _ in range(30)]
-        assert 401 in codes and codes.count(429) >= 15
+        assert http(base + "/api/state", token=c.token)[0] == 200  # GETs are not held back
+        assert c.hub.console_info()["rate_limited"] >= 4
 
 
 def test_websocket_pushes_at_least_4_hz(console):
@@ -179,9 +185,9 @@ def test_addresses_and_the_banner():
     assert not is_loopback("0.0.0.0") and not is_loopback("192.168.1.4")
     c = ConsoleServer(snapshot=lambda: None, now_ns=time.time_ns, host="0.0.0.0", port=0, token="t" * 32)
     assert c.banner().startswith("CONSOLE http://0.0.0.0:0/?token=" + "t" * 32)
-    assert "WARNING: the console listens on 0.0.0.0, not loopback" in c.banner()
+    assert c.warning().startswith("WARNING: the console listens on 0.0.0.0, not loopback")
     c2 = ConsoleServer(snapshot=lambda: None, now_ns=time.time_ns, port=0)
-    assert "WARNING" not in c2.banner() and len(c2.token) >= 32 and c2.token != c.token
+    assert c2.warning() is None and len(c2.token) >= 32 and c2.token != c.token
 
 
 def test_a_taken_port_is_a_clear_error(console):

@@ -3,7 +3,9 @@ snapshots and a small desk: rendering, live updates, the confirmation dialog, th
 
 from __future__ import annotations
 
+import os
 import time
+from pathlib import Path
 
 from browser import chromium_page, wait_text
 from console_helpers import T0, Desk, snapshot
@@ -11,7 +13,7 @@ from console_helpers import T0, Desk, snapshot
 from chronos_py.console import ConsoleServer
 
 
-def test_page_renders_updates_and_steers():
+def test_page_renders_updates_and_steers(tmp_path):
     desk = Desk()
     holder = [snapshot(samples_hz=39.5)]
     with ConsoleServer(snapshot=lambda: holder[0], desk=desk, now_ns=lambda: T0 + 12 * 10**9, port=0) as c, \
@@ -62,3 +64,6 @@ def test_page_renders_updates_and_steers():
         assert desk.info[2]["age"] == "31"
         wait_text(page, "#log", "participant 3 needs a break")
         assert page.errors == []
+        shot = Path(os.environ.get("CHRONOS_SCREENSHOT_DIR", tmp_path)) / "console-fixture.png"
+        page.screenshot(path=str(shot), full_page=True)
+        assert shot.stat().st_size > 10_000
