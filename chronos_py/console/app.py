@@ -47,6 +47,18 @@ _HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff",
 _CSP = "default-src 'self'; img-src 'self' data:; connect-src 'self'; frame-ancestors 'none'"
 
 
+_CHUNK = 25
+
+
+def _dumps(obj) -> str:
+    return json.dumps(obj, separators=(",", ":"), allow_nan=False)
+
+
+def _yield_interpreter() -> None:
+    """Release the GIL for a moment (a thread waiting for it, such as the tick, takes it)."""
+    time.sleep(0)
+
+
 class RateLimiter:
     """Token buckets per key (client address): ``rate_hz`` refill, ``burst`` capacity. Keeps the
     ``max_keys`` most recent keys."""
@@ -126,10 +138,19 @@ class Hub:
     def state(self) -> dict:
         s = self.sources
         return build_state(s.snapshot(), s.status(), s.now_ns(), threshold=self.threshold,
-                           console=self.console_info())
+                           console=self.console_info(), pause=_yield_interpreter, chunk=_CHUNK)
 
     def state_text(self) -> str:
-        return json.dumps(self.state(), separators=(",", ":"), allow_nan=False)
+        """The state as JSON text, serialized in pieces of ``_CHUNK`` participants with the
+        interpreter yielded between them, so that the tick thread never waits long for it."""
+        st = self.state()
+        parts = st.pop("participants")
+        pieces = []
+        for i in range(0, len(parts), _CHUNK):
+            pieces.append(_dumps(parts[i:i + _CHUNK])[1:-1])
+            _yield_interpreter()
+        head = _dumps(st)
+        return head[:-1] + ',"participants":[' + ",".join(pieces) + "]}"
 
     async def broadcast_loop(self) -> None:
         """Build the state once per period and offer it to every client (newest frame wins)."""

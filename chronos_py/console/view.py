@@ -20,7 +20,7 @@ in the bundled profiles and the recorded groups).
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, Callable
 
 MOVING_THRESHOLD = 0.5
 """Half peak-to-peak hand range over 2 s (screen units) above which a participant is *moving*."""
@@ -96,15 +96,19 @@ def _event(e) -> dict:
 
 
 def build_state(snap, status, now_ns: int, *, threshold: float = MOVING_THRESHOLD,
-                console: dict | None = None) -> dict:
-    """The console's JSON state (see the module docstring and docs/console.md)."""
+                console: dict | None = None, pause: Callable[[], None] | None = None,
+                chunk: int = 25) -> dict:
+    """The console's JSON state (see the module docstring and docs/console.md). ``pause`` is
+    called after every ``chunk`` participants (the console yields the interpreter there)."""
     state = status.state if status is not None else (snap.state if snap is not None else "starting")
     parts: list[dict] = []
     seen: set[int] = set()
     if snap is not None:
-        for p in sorted(snap.participants, key=lambda q: q.pid):
+        for i, p in enumerate(sorted(snap.participants, key=lambda q: q.pid)):
             parts.append(_participant(p, status, threshold, now_ns))
             seen.add(p.pid)
+            if pause is not None and i % chunk == chunk - 1:
+                pause()
     if status is not None:
         known = set(status.participant_info) | set(status.answered) | set(status.solo_omega)
         for pid in sorted(known - seen):
