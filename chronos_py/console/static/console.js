@@ -131,6 +131,7 @@
   let pending = null;
   document.querySelectorAll("button[data-action]").forEach((b) => b.addEventListener("click", () => {
     pending = b.dataset.action;
+    $("control-result").textContent = ""; $("control-result").className = "result";
     $("confirm-text").textContent = "Really " + b.textContent + "?";
     $("confirm-reason").value = "";
     $("confirm").showModal();
