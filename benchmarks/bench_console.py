@@ -131,6 +131,9 @@ def run_size(n: int, seconds: float, repeats: int, policy: str) -> dict:
                         w["consoles"] = k
                         res["windows"].append(w)
                 res["console_counts"] = dict(console.hub.counts)
+                b = np.asarray(console.hub.build_cpu_ns, float) / 1e6
+                res["build_cpu_ms"] = {"p50": float(np.percentile(b, 50)), "p99": float(np.percentile(b, 99)),
+                                       "pushes": int(b.size)}
         finally:
             for p in load:
                 p.terminate()
@@ -186,10 +189,13 @@ def main(argv=None) -> int:
         fps = "-" if r["fps_min"] is None else f"{r['fps_min']:.1f}"
         print(f"{r['n']:>4} {r['consoles']:>8} {r['ticks']:>6} {r['missed']:>6} {r['proc_p50_ms']:>8.3f}m "
               f"{r['proc_p99_ms']:>8.3f}m {r['late_p99_ms']:>8.3f}m {fps:>9}")
-    for n in args.sizes:
+    for n, res in zip(args.sizes, results):
         a, b = [r for r in rows if r["n"] == n]
+        bc = res["build_cpu_ms"]
         print(f"n={n}: proc p99 ratio 3 consoles / 0 = {b['proc_p99_ms'] / a['proc_p99_ms']:.2f} "
-              f"({b['proc_p99_ms']:.3f} / {a['proc_p99_ms']:.3f} ms)")
+              f"({b['proc_p99_ms']:.3f} / {a['proc_p99_ms']:.3f} ms); the console thread's CPU per "
+              f"push p50 {bc['p50']:.2f} ms, p99 {bc['p99']:.2f} ms ({bc['pushes']} pushes, "
+              f"{5 * bc['p50'] / 10:.2f} % of a core at 5 Hz)")
     return 0
 
 

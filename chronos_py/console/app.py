@@ -22,7 +22,7 @@ import json
 import logging
 import secrets
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from dataclasses import dataclass, field
 from importlib import resources
 from typing import Any, Callable
@@ -127,6 +127,7 @@ class Hub:
         self.counts = {"pushes": 0, "sent": 0, "skipped": 0, "dropped": 0, "unauthorized": 0,
                        "bad_requests": 0, "refused": 0, "build_errors": 0}
         self.stopping = False
+        self.build_cpu_ns: deque = deque(maxlen=4096)  # CPU time of each push's state (console thread)
 
     # ------------------------------------------------------------------ state
     def console_info(self) -> dict:
@@ -160,7 +161,9 @@ class Hub:
             next_t += self.period
             if self.clients:
                 try:
+                    c0 = time.thread_time_ns()
                     text = self.state_text()
+                    self.build_cpu_ns.append(time.thread_time_ns() - c0)
                 except Exception:  # noqa: BLE001 - a bad snapshot must not end the pushes
                     self.counts["build_errors"] += 1
                     log.exception("console: cannot build the state")
