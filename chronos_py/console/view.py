@@ -29,15 +29,22 @@ MAX_EVENTS = 200
 """Newest events of the log sent to the page."""
 
 
+_SCALE = {1: 10.0, 2: 100.0, 3: 1000.0}
+
+
 def _num(x: Any, nd: int = 3) -> float | None:
-    """A finite float rounded to ``nd`` decimals, else None."""
+    """A finite float rounded to ``nd`` (1-3) decimals for display, else None."""
     if x is None:
         return None
-    try:
-        f = float(x)
-    except (TypeError, ValueError):
+    if type(x) is not float:
+        try:
+            x = float(x)
+        except (TypeError, ValueError):
+            return None
+    if not math.isfinite(x):
         return None
-    return round(f, nd) if math.isfinite(f) else None
+    scale = _SCALE[nd]
+    return round(x * scale) / scale
 
 
 def _since_s(now_ns: int, t_ns: int | None) -> float | None:
