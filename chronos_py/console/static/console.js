@@ -9,6 +9,12 @@
 
   function fmt(x, nd) { return x === null || x === undefined ? "-" : Number(x).toFixed(nd); }
   function esc(s) { return String(s).replace(/[&<>"']/g, (c) => ({"&": "&amp;", "<": "&lt;", ">": "&gt;", '"': "&quot;", "'": "&#39;"}[c])); }
+  // a clock offset in ms; a client stamping with its monotonic clock (not the epoch) is off by
+  // decades, shown in seconds
+  function offset(ms) {
+    if (ms === null || ms === undefined) return "-";
+    return Math.abs(ms) < 1e5 ? Number(ms).toFixed(1) : (ms / 1000).toFixed(0) + " s";
+  }
   function ago(s) { if (s === null || s === undefined) return ""; return s < 60 ? s.toFixed(0) + " s" : (s / 60).toFixed(1) + " min"; }
 
   async function api(path, body) {
@@ -50,7 +56,7 @@
         '<td class="' + (p.present ? "yes" : "no") + '">' + (p.present ? "present" : "absent") +
         (p.since_s !== null ? " <small>" + ago(p.since_s) + "</small>" : "") + "</td>" +
         "<td>" + esc(p.instance || "-") + (p.device ? " <small>" + esc(p.device) + "</small>" : "") + "</td>" +
-        "<td>" + fmt(p.rtt_ms, 1) + "</td><td>" + fmt(p.offset_ms, 1) + "</td>" +
+        "<td>" + fmt(p.rtt_ms, 1) + "</td><td>" + offset(p.offset_ms) + "</td>" +
         '<td class="samples">' + fmt(p.samples_hz, 1) + "</td>" +
         "<td>" + rej + "</td>" +
         '<td title="amplitude ' + fmt(p.amplitude, 2) + '">' + moving + "</td>" +
@@ -83,7 +89,9 @@
     ctx.clearRect(0, 0, W, H);
     const L = 34, B = 20, T = 8, R = 8, pw = W - L - R, ph = H - T - B;
     const h = s.r_history || [];
-    const tmax = Math.max(10, h.length ? h[h.length - 1][0] : 0);
+    const t = s.trial || {};
+    const planned = (t.elapsed_s || 0) + (t.remaining_s || 0);
+    const tmax = Math.max(5, planned, h.length ? h[h.length - 1][0] : 0);
     ctx.strokeStyle = "#d5d9df"; ctx.fillStyle = "#66707c"; ctx.font = "11px sans-serif"; ctx.lineWidth = 1;
     for (let i = 0; i <= 4; i++) {
       const y = T + ph - ph * i / 4;
@@ -92,8 +100,9 @@
     }
     ctx.fillText("0 s", L, H - 4); ctx.fillText(tmax.toFixed(0) + " s", L + pw - 28, H - 4);
     const css = getComputedStyle(document.documentElement);
-    [[1, css.getPropertyValue("--net")], [2, css.getPropertyValue("--tot")]].forEach(([k, col]) => {
-      ctx.strokeStyle = col.trim() || "#000"; ctx.lineWidth = 2; ctx.beginPath();
+    // r_tot first and wider, so that r_net stays visible where they coincide (no avatar)
+    [[2, css.getPropertyValue("--tot"), 4], [1, css.getPropertyValue("--net"), 2]].forEach(([k, col, w]) => {
+      ctx.strokeStyle = col.trim() || "#000"; ctx.lineWidth = w; ctx.beginPath();
       let pen = false;
       for (const p of h) {
         if (p[k] === null) { pen = false; continue; }
