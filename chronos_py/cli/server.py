@@ -262,7 +262,6 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"LISTENING {listen[0]}", flush=True)
             else:
                 print(f"CONNECTED {', '.join(connect)}", flush=True)
-            console = open_console(args, coord, None, security.secrets)
             if plan is None and recorder is not None:
                 print(f"recording to {recorder.path}", flush=True)
             if synth_ids:
@@ -277,6 +276,7 @@ def main(argv: list[str] | None = None) -> int:
                                  open_ended_trials=args.duration is None, announce=False)
             # run.desk is the session's OperatorDesk (chronos_py.protocol.operator): the
             # experimenter's controls, participant information and status, from any thread
+            console = open_console(args, coord, run.desk, security.secrets)
             summary = run.run(stop)
             if plan is not None:
                 print(summary.render(), flush=True)
