@@ -25,7 +25,7 @@ from chronos_py.server import Coordinator, TrialSpec  # noqa: E402
 from chronos_py.server.snapshot import CoordinatorSnapshot  # noqa: E402
 from chronos_py.wire.zconfig import free_tcp_port  # noqa: E402
 
-pytestmark = pytest.mark.integration
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]  # asserts 0 missed deadlines
 
 
 def hung_websocket(port: int, token: str) -> socket.socket:
