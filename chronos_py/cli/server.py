@@ -84,6 +84,13 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--rerun", action="store_true", help="stream a live Rerun view (spawns a viewer)")
     t.add_argument("--rerun-connect", default=None, metavar="URL", help="stream to a running Rerun viewer")
     t.add_argument("--rerun-save", default=None, metavar="PATH", help="write the live view to an .rrd file")
+    ls = p.add_argument_group("Lab Streaming Layer (docs/lsl.md)")
+    ls.add_argument("--lsl", action="store_true",
+                    help="publish the hand positions, the avatar, the phase estimates and the trial "
+                         "markers as LSL streams, stamped on LSL's clock (pylsl: the lsl extra)")
+    ls.add_argument("--lsl-resync", type=float, default=10.0, metavar="S",
+                    help="re-measure the server clock -> LSL clock offset every S seconds "
+                         "(default 10; each measurement is recorded on /lsl_clock)")
     p.add_argument("--secrets", default=None, metavar="FILE",
                    help="accounts for Zenoh user/password authentication and the router's per-participant "
                         "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
@@ -174,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
             keys.check_session(args.session)
         from chronos_py.console.cli import check_console_args, open_console
         check_console_args(args)
+        if args.lsl:
+            from chronos_py.lsl.outlet import LslUnavailable, _import_pylsl
+            try:
+                _import_pylsl()
+            except LslUnavailable as e:
+                raise ValueError(str(e)) from None
     except ValueError as e:
         print(f"chronos-server: {e}", file=sys.stderr)
         return 2
@@ -234,6 +247,7 @@ def main(argv: list[str] | None = None) -> int:
     console = None
     recorder = None
     live = None
+    lsl = None
     rc = 0
     try:
         if plan is not None:
@@ -244,6 +258,13 @@ def main(argv: list[str] | None = None) -> int:
             recorder = Recorder(rec_path, session_id=session)
             free_plan.recording_path = recorder.path
         sink, live = _live_sink(args, recorder)
+        if args.lsl:
+            from chronos_py.lsl import LslOutlet
+            from chronos_py.recording.writer import Tee
+            lsl = LslOutlet(plan.session_id if plan is not None else session, roster,
+                            tick_hz=args.tick_hz, resync_s=args.lsl_resync,
+                            record=recorder.write if recorder is not None else None)
+            sink = Tee(sink, lsl)
         from chronos_py.protocol.feed import CoordinatorFeed
         feed = CoordinatorFeed(sink)  # the session machine's view of the coordinator's records
         coord = Coordinator(session=session, zenoh_config=cfg, sink=feed, roster=set(roster),
@@ -255,6 +276,8 @@ def main(argv: list[str] | None = None) -> int:
         elif plan is not None:
             for name in plan.policies:
                 coord.preload_policy(plan.policy_path(name))
+        if lsl is not None:
+            lsl.start(coord.now_ns)
         with coord:
             # Announced once the session (and the embedded router) is open, so a process that
             # reads this line can connect at once.
@@ -264,14 +287,21 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"CONNECTED {', '.join(connect)}", flush=True)
             if plan is None and recorder is not None:
                 print(f"recording to {recorder.path}", flush=True)
+            if lsl is not None:
+                print(f"lsl: streams {', '.join(lsl.source_ids)}; LSL clock (s) = server clock "
+                      f"(ns) / 1e9 {lsl.mapping.offset_s:+.6f}", flush=True)
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
                 synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)
             from chronos_py.protocol.runner import SessionRun
+            machine_sink = recorder  # the session machine's records: also LSL markers
+            if lsl is not None:
+                from chronos_py.recording.writer import Tee
+                machine_sink = Tee(recorder, lsl)
             if plan is not None:
-                run = SessionRun(coord, plan, recorder, feed)
+                run = SessionRun(coord, plan, machine_sink, feed)
             else:
-                run = SessionRun(coord, free_plan, recorder, feed,
+                run = SessionRun(coord, free_plan, machine_sink, feed,
                                  progress_every_s=5.0, linger_s=0.3, stop_completes_trial=True,
                                  open_ended_trials=args.duration is None, announce=False)
             # run.desk is the session's OperatorDesk (chronos_py.protocol.operator): the
@@ -304,6 +334,8 @@ def main(argv: list[str] | None = None) -> int:
                     synth.kill()
         if live is not None:
             live.__exit__(None, None, None)
+        if lsl is not None:
+            lsl.close()  # its last clock measurement goes into the recording
         if recorder is not None:
             recorder.close()
             if getattr(recorder, "path", None):

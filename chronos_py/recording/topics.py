@@ -14,7 +14,7 @@ from dataclasses import dataclass
 class Topic:
     name: str
     model: str  # dotted class path of the pydantic model (the MCAP schema name)
-    writer: str  # "runner" | "coordinator"
+    writer: str  # "runner" | "coordinator" | "server (--lsl)"
     description: str
 
 
@@ -48,6 +48,9 @@ OPERATOR = register("/operator", "chronos_py.protocol.records.OperatorRecord", "
 PARTICIPANT_INFO = register("/participant_info", "chronos_py.protocol.records.ParticipantInfo", "runner",
                             "per participant: the subject code and the protocol's participant_fields, "
                             "as entered before the first trial (never sent to participants)")
+LSL_CLOCK = register("/lsl_clock", "chronos_py.lsl.records.LslClockSync", "server (--lsl)",
+                     "the server clock -> LSL clock mapping of the LSL streams, measured at start, "
+                     "periodically and at the end (docs/lsl.md)")
 
 # Written by the coordinator (chronos_py.server), models in chronos_py.wire.
 _W, _R = "chronos_py.wire.messages.", "chronos_py.wire.records."
