@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -41,7 +42,9 @@ def build_parser() -> argparse.ArgumentParser:
     g = p.add_argument_group("protocol (chronos_py.protocol)")
     g.add_argument("--protocol", default=None, help="protocol YAML (bundled name or path)")
     g.add_argument("--record", default=None, metavar="DIR", help="recording folder (default recordings/ "
-                                                                 "with --protocol; none otherwise)")
+                                                                 "with --protocol, the resumed "
+                                                                 "recording's folder with --resume; "
+                                                                 "none otherwise)")
     g.add_argument("--resume", default=None, metavar="RECORDING", help="resume the session of RECORDING")
     g.add_argument("--seed", type=int, default=None, help="schedule / slot seed")
     f = p.add_argument_group("free session (without --protocol)")
@@ -103,8 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Popen:
+    # --parent-pid: they end with this process even when it is killed (chronos_py.cli.lifecycle;
+    # PR_SET_PDEATHSIG follows the spawning thread, the main thread here)
     cmd = [sys.executable, "-m", "chronos_py.cli.synth", "--participants", pids, "--connect", endpoint,
-           "--session", session, "--seed", str(args.synthetic_seed), "--no-multicast-scouting"]
+           "--session", session, "--seed", str(args.synthetic_seed), "--no-multicast-scouting",
+           "--parent-pid", str(os.getpid())]
     if args.synthetic_profile:
         cmd += ["--profile", args.synthetic_profile]
     if args.verbose:
@@ -199,7 +205,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"chronos-server: the protocol runner is not available: {e}", file=sys.stderr)
             return 2
         try:
-            plan = prepare_session(args.protocol, args.record or "recordings", args.resume, args.seed,
+            plan = prepare_session(args.protocol, args.record, args.resume, args.seed,
                                    session=args.session)
         except Exception as e:  # noqa: BLE001 - ProtocolError / ResumeError carry the message
             print(f"chronos-server: {e}", file=sys.stderr)
@@ -216,6 +222,12 @@ def main(argv: list[str] | None = None) -> int:
         except ValueError as e:
             print(f"chronos-server: {e}", file=sys.stderr)
             return 2
+
+    from chronos_py.cli.lifecycle import address_in_use_error, in_use_message, listen_in_use
+    taken = listen_in_use(listen)
+    if taken:  # before anything is opened or written
+        print(f"chronos-server: {in_use_message(taken)}", file=sys.stderr)
+        return 2
 
     # access control: usrpwd + ACL on the embedded router, or the server's own account
     # when joining an external router; unauthenticated (with a loud banner) without a secrets file
@@ -248,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     recorder = None
     live = None
     lsl = None
+    started = False  # the session ran: its recording is kept whatever happens next
     rc = 0
     try:
         if plan is not None:
@@ -307,6 +320,7 @@ def main(argv: list[str] | None = None) -> int:
             # run.desk is the session's OperatorDesk (chronos_py.protocol.operator): the
             # experimenter's controls, participant information and status, from any thread
             console = open_console(args, coord, run.desk, security.secrets)
+            started = True
             summary = run.run(stop)
             if plan is not None:
                 print(summary.render(), flush=True)
@@ -318,8 +332,12 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up
         if args.verbose:
             log.exception("fatal")
-        print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
-        rc = 2 if type(e).__name__ == "PolicyError" else 1  # a bad --policy is a usage error
+        if not started and listen and address_in_use_error(e):  # taken since the check above
+            print(f"chronos-server: {in_use_message(', '.join(listen))}", file=sys.stderr)
+            rc = 2
+        else:
+            print(f"chronos-server: {type(e).__name__}: {e}", file=sys.stderr)
+            rc = 2 if type(e).__name__ == "PolicyError" else 1  # a bad --policy is a usage error
     finally:
         if console is not None:
             console.close()
@@ -338,7 +356,10 @@ def main(argv: list[str] | None = None) -> int:
             lsl.close()  # its last clock measurement goes into the recording
         if recorder is not None:
             recorder.close()
-            if getattr(recorder, "path", None):
+            if not started and recorder.path is not None:
+                # a failed start leaves no stub that would count as a session
+                recorder.path.unlink(missing_ok=True)
+            elif recorder.path is not None:
                 print(f"recording: {recorder.path}", flush=True)
         for s, h in old.items():
             signal.signal(s, h)

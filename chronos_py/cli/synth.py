@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="account(s) when the server requires authentication (or $CHRONOS_SECRETS): a "
                         "file with user + password, or a secrets file with an account covering these "
                         "participants; passwords never on the command line")
+    p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
+                   help="end when process PID ends, even if it is killed (chronos-server --synthetic "
+                        "sets it to its own pid)")
     p.add_argument("-v", "--verbose", action="store_true")
     add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
     return p
@@ -76,6 +79,10 @@ def main(argv: list[str] | None = None) -> int:
 
     def _stop(*_):
         runner.stop_event.set()
+
+    if args.parent_pid is not None:
+        from chronos_py.cli.lifecycle import die_with_parent
+        die_with_parent(args.parent_pid, runner.stop_event.set)
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)

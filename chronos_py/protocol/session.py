@@ -1,7 +1,7 @@
 """A session: protocol + seeded schedule + recording file, new or resumed.
 
     plan = prepare_session("demo.yaml", "recordings")                 # a new session
-    plan = prepare_session(None, "recordings", resume="recordings/S.mcap")   # continue S
+    plan = prepare_session(None, resume="recordings/S.mcap")   # continue S, beside S.mcap
     with plan.open_recorder({"server": {"tick_hz": 40}}) as rec:
         ...  SessionRun(coordinator, plan, rec, feed).run()      # chronos_py.protocol.runner
 
@@ -9,7 +9,8 @@ A new session gets an id ``<UTC time>-<6 hex>`` and the file ``<DIR>/<id>.mcap``
 reads the given recording (finished, recovered, or cut short by ``kill -9``: the stream reader
 stops at its last complete chunk), takes its recorded protocol and schedule (not the current
 files), its Solo frequency estimates and which trials finished, and writes a new file
-``<DIR>/<id>.resume<k>.mcap`` of the same session id that starts at the first unfinished trial.
+``<id>.resume<k>.mcap`` of the same session id that starts at the first unfinished trial, in the
+resumed recording's folder (or the folder given).
 """
 
 from __future__ import annotations
@@ -272,13 +273,14 @@ def read_resume_state(path: Path) -> tuple[RecordingReader, ResumeState]:
     return r, state
 
 
-def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recordings",
+def prepare_session(protocol: str | Path | None, record_dir: str | Path | None = None,
                     resume: str | Path | None = None, seed: int | None = None,
                     session: str | None = None) -> SessionPlan:
     """Load/resolve everything a session needs before any network is opened.
 
     protocol: a path or a bundled bare name (ignored when resuming: the recorded protocol is
-    used, a warning is printed if it names another one). seed: schedule seed override (new
+    used, a warning is printed if it names another one). record_dir: the recording folder
+    (default: the resumed recording's folder when resuming, else ``recordings``). seed: schedule seed override (new
     sessions only). session: the wire session (Zenoh namespace) clients join; default
     "default", or the recorded one when resuming. Raises ProtocolError / ResumeError /
     PreflightError (recording folder not writable) with a clear message.
@@ -286,9 +288,9 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recor
     from chronos_py.wire import keys
     if session is not None:
         keys.check_session(session)
-    record_dir = Path(record_dir)
     if resume is not None:
         src = Path(resume)
+        record_dir = Path(record_dir) if record_dir is not None else src.parent
         reader, state = read_resume_state(src)
         text = reader.metadata["protocol"].get("yaml", "")
         spec = parse_protocol(text, f"{src.name} (recorded protocol)")
@@ -334,6 +336,7 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path = "recor
             plan.policies = recorded
         plan.wire_session = session or reader.metadata["session"].get("wire_session") or keys.DEFAULT_SESSION
     else:
+        record_dir = Path(record_dir) if record_dir is not None else Path("recordings")
         if protocol is None:
             raise ProtocolError("<none>", [(None, "", "no protocol given (--protocol NAME|PATH)")])
         try:
