@@ -161,6 +161,8 @@ def test_server_lsl_streams_line_up_with_the_recording(tmp_path):
         inside = stamps[(stamps >= t_start) & (stamps <= t_stop)]
         assert len(inside) >= 0.85 * 40 * duration, (kind, len(inside))
         assert np.median(np.diff(inside)) == pytest.approx(0.025, abs=0.5 * MS), kind
+        print(f"{kind}: {len(ticks)} samples, {len(inside)} in the trial, max |LSL - recording| "
+              f"{np.abs(err).max() / MS:.4f} ms, median interval {np.median(np.diff(inside)) / MS:.3f} ms")
     # the hand channels are the recording's positions, in roster order
     for s, _, _ in readers["hands"].rows[-20:]:
         row = phases[int(s[-1])]
