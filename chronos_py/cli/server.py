@@ -133,6 +133,23 @@ def _live_sink(args, base):
     return Tee(base, live), live
 
 
+def _print_integration_notes(policies: dict, tick_dt: float, integration: str) -> None:
+    """Once per session: how the avatar's policies are stepped, one line per distinct case."""
+    from chronos_py.server.avatar import integration_note
+
+    by_dt: dict[float, list[str]] = {}
+    for name, pol in policies.items():
+        dt = getattr(pol, "dt", None)
+        if dt is not None:
+            by_dt.setdefault(float(dt), []).append(Path(str(name)).name)
+    for dt, names in by_dt.items():
+        what = (f"the avatar's policy {names[0]}" if len(names) == 1
+                else f"the avatar's policies {', '.join(names)}")
+        note = integration_note(dt, tick_dt, integration, what)
+        if note:
+            print(f"chronos-server: note: {note[0].upper()}{note[1:]}.", flush=True)
+
+
 def _free_plan(args, roster: list[int], session: str):
     """The free session's flags as a one-trial protocol plan (chronos_py.protocol.free); its
     recording path is set once the recorder exists."""
@@ -285,10 +302,13 @@ def main(argv: list[str] | None = None) -> int:
                             realtime=args.realtime, prepare_lead_ms=args.prepare_lead_ms,
                             post_view_pause_ms=args.post_view_pause_ms)
         if plan is None and args.avatar == "ca":
-            coord.preload_policy(args.policy)  # before the tick runs: torch import holds the GIL
-        elif plan is not None:
-            for name in plan.policies:
-                coord.preload_policy(plan.policy_path(name))
+            policies = {args.policy: coord.preload_policy(args.policy)}  # before the tick runs:
+        elif plan is not None:                                           # torch holds the GIL
+            policies = {plan.policies[n]["file"]: coord.preload_policy(plan.policy_path(n))
+                        for n in plan.policies}
+        else:
+            policies = {}
+        _print_integration_notes(policies, 1.0 / args.tick_hz, args.avatar_integration)
         if lsl is not None:
             lsl.start(coord.now_ns)
         with coord:

@@ -4,9 +4,10 @@ Integration choice (documented in docs/wire-protocol.md): a policy avatar (CA) i
 Δt its policy was trained for, with as many substeps per tick as fit (a time accumulator: with
 Δt = 0.01 s and a 25 ms tick that is 2 or 3 substeps, 2.5 on average); the humans' phases inside
 a tick are extrapolated from their estimated phase velocity. ``integration="tick"`` steps once per
-tick with Δt = the tick period instead (the original Chronos' deployed CA did that); a warning is
-logged whenever the policy's Δt differs from the step the server runs. The naive and fixed
-avatars step once per tick (the naive coefficient is defined per 25 ms step).
+tick with Δt = the tick period instead (the original Chronos' deployed CA did that);
+:func:`integration_note` says which applies, in words a lab reads (chronos-server prints it once
+per session). The naive and fixed avatars step once per tick (the naive coefficient is defined
+per 25 ms step).
 
 Each tick the avatar is shown as it was stepped, during the previous tick, on that tick's
 estimates (forward Euler needs nothing newer): :meth:`AvatarHost.step` keeps the state it
@@ -69,6 +70,27 @@ def load_policy_controller(policy: str):
     return pol.make_controller(), pol
 
 
+def integration_note(policy_dt: float | None, tick_dt: float, integration: str,
+                     name: str = "the avatar's policy") -> str | None:
+    """How a policy avatar is stepped, in a lab's words (None when the policy's Δt is the tick's):
+    with ``integration="policy"`` a policy trained with shorter steps takes several per tick, as
+    trained; with ``"tick"`` it takes one tick-long step, unlike its training."""
+    if policy_dt is None or abs(float(policy_dt) - float(tick_dt)) <= 1e-12:
+        return None
+
+    def ms(s: float) -> str:
+        return f"{s * 1e3:.3g} ms"
+
+    if integration == "policy":
+        return (f"{name} was trained with {ms(policy_dt)} steps and the screens update every "
+                f"{ms(tick_dt)}, so the avatar takes {tick_dt / policy_dt:.3g} of its steps per update "
+                f"on average, as in its training; nothing to do")
+    return (f"{name} was trained with {ms(policy_dt)} steps, but the tick integration "
+            f"(--avatar-integration tick) makes it take one {ms(tick_dt)} step per screen update, "
+            f"so it behaves differently from its training (as the original Chronos did); "
+            f"--avatar-integration policy steps it as trained")
+
+
 class AvatarHost:
     """One avatar; ``step`` once per tick with the participants' estimates.
 
@@ -100,13 +122,9 @@ class AvatarHost:
             self.step_dt = float(policy_dt)
         else:
             self.step_dt = self.tick_dt
-        if policy_dt is not None and abs(policy_dt - self.step_dt) > 1e-12:
-            log.warning("policy trained at dt=%.4g s but the avatar steps at %.4g s (integration=%s)",
-                        policy_dt, self.step_dt, integration)
-        elif policy_dt is not None and abs(policy_dt - self.tick_dt) > 1e-12:
-            log.warning("policy dt=%.4g s differs from the server tick %.4g s: integrating with "
-                        "substeps of %.4g s (%.3g per tick on average)", policy_dt, self.tick_dt,
-                        self.step_dt, self.tick_dt / self.step_dt)
+        note = integration_note(policy_dt, self.tick_dt, integration)
+        if note:  # the session says it once, at its start (chronos-server); here per trial
+            log.debug("%s", note)
         self.theta = float(wrap(spec.initial_theta))
         self.omega = float(getattr(self.controller, "omega_a", np.zeros(1))[0])
         self._acc = 0.0

@@ -5,7 +5,7 @@ import pytest
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.avatars import CAController, mlp_q_function
-from chronos_py.server.avatar import AvatarHost
+from chronos_py.server.avatar import AvatarHost, integration_note
 from chronos_py.server.trial import AvatarSpec
 
 
@@ -36,9 +36,10 @@ def test_coupling_pulls_the_avatar_to_its_neighbours():
 
 def test_ca_substeps_at_policy_dt_average_2_5_per_tick(caplog):
     ctrl = CAController(_q_fn())
-    with caplog.at_level(logging.WARNING):
+    with caplog.at_level(logging.INFO):
         host = AvatarHost(AvatarSpec(kind="ca", policy="p"), 0.025, 5, controller=ctrl, policy_dt=0.01)
-    assert any("substeps" in r.getMessage() for r in caplog.records)
+    assert not caplog.records  # nothing to warn about: the session prints the note once
+    assert "2.5 of its steps per update" in integration_note(0.01, 0.025, "policy")
     th = np.linspace(-1, 1, 5)
     total = 0
     for k in range(40):
@@ -51,12 +52,14 @@ def test_ca_substeps_at_policy_dt_average_2_5_per_tick(caplog):
     assert total == 100  # one second at 0.01 s
 
 
-def test_ca_tick_integration_warns_about_dt_mismatch(caplog):
-    with caplog.at_level(logging.WARNING):
-        host = AvatarHost(AvatarSpec(kind="ca", policy="p"), 0.025, 5, controller=CAController(_q_fn()),
-                          policy_dt=0.01, integration="tick")
+def test_ca_tick_integration_note_says_it_differs_from_training():
+    host = AvatarHost(AvatarSpec(kind="ca", policy="p"), 0.025, 5, controller=CAController(_q_fn()),
+                      policy_dt=0.01, integration="tick")
     assert host.step_dt == 0.025
-    assert any("dt=0.01" in r.getMessage() for r in caplog.records)
+    note = integration_note(0.01, 0.025, "tick", "the avatar's policy p.pt")
+    assert "trained with 10 ms steps" in note and "one 25 ms step" in note
+    assert "differently from its training" in note
+    assert integration_note(0.025, 0.025, "tick") is None and integration_note(None, 0.025, "policy") is None
 
 
 def test_ca_same_as_core_controller_with_one_substep():

@@ -181,3 +181,22 @@ def test_parent_watch_ends_an_orphan_without_pdeathsig(tmp_path):
             os.killpg(mid.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def test_the_policy_step_note_is_printed_once_per_session(tmp_path):
+    """Two CA trials: one information line before the session, no warning per trial."""
+    proto = TINY.replace("name: tiny", "name: tiny_ca").replace(
+        "conditions:\n", "policies:\n  ca: {file: ca_dqn.pt}\navatars:\n  ca: {kind: ca, policy: ca}\n"
+        "conditions:\n").replace("P: {graph: all, questionnaire: false}",
+                                  "CA: {graph: all, avatar: ca, attach: all, questionnaire: false}").replace(
+        "{conditions: [P], repeats: 1", "{conditions: [CA], repeats: 2")
+    (tmp_path / "tiny_ca.yaml").write_text(proto)
+    out = subprocess.run(SERVER + ["--listen", "tcp/127.0.0.1:0", "--no-multicast-scouting", "--synthetic", "2",
+                                   "--protocol", str(tmp_path / "tiny_ca.yaml"), "--record", str(tmp_path / "rec")],
+                         capture_output=True, text=True, timeout=180, cwd=tmp_path)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    assert len(re.findall(r"\[\d/2\] CA: trial", out.stdout)) == 2, out.stdout
+    notes = [ln for ln in (out.stdout + out.stderr).splitlines() if "note:" in ln]
+    assert len(notes) == 1, notes
+    assert "ca_dqn.pt was trained with 10 ms steps" in notes[0] and "as in its training" in notes[0]
+    assert "chronos-server WARNING" not in out.stderr, out.stderr  # no logged warning at all
