@@ -89,7 +89,7 @@ class _Reader(threading.Thread):
 
 
 @pytest.mark.integration
-@pytest.mark.slow
+@pytest.mark.xdist_group("realtime")  # asserts a 40 Hz rate
 def test_server_lsl_streams_line_up_with_the_recording(tmp_path):
     session = f"lsl{secrets.token_hex(4)}"
     duration = 4.0
