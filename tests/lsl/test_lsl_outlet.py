@@ -170,3 +170,26 @@ def test_server_lsl_streams_line_up_with_the_recording(tmp_path):
         assert [s[i] if not np.isnan(s[i]) else None for i in range(3)] == \
             [want.get(p) for p in (1, 2, 3)]
     assert re.search(r"LSL clock \(s\) = server clock \(ns\) / 1e9 [+-]\d+\.\d+", line)
+
+
+def test_periodic_resync_on_the_server_clock_records_no_drift():
+    """Re-measured every few ms against the coordinator's own clock: one host, one monotonic clock,
+    so every measurement predicts the next (drift within the 2 ms budget)."""
+    import time
+
+    from chronos_py.server.clock import ServerClock
+    clock = ServerClock()
+    recorded = []
+    with LslOutlet(f"unit{secrets.token_hex(4)}", [1], record=lambda *a: recorded.append(a[1]),
+                   resync_s=0.005) as out:
+        out.start(clock.now_ns)
+        for k in range(5):
+            time.sleep(0.01)
+            out("/phases", PhaseEstimates(tick=k, server_time_ns=clock.now_ns(), participants=[1], x=[0.0],
+                                          theta=[0.0], amp_pos=[1], amp_neg=[1], fresh=[True],
+                                          r_net=None, r_tot=None))
+    assert len(recorded) == 7  # start, one per record, close
+    assert [r.drift_ns for r in recorded][0] == 0
+    assert all(abs(r.drift_ns) < 1_000_000 for r in recorded), [r.drift_ns for r in recorded]
+    assert all(r.uncertainty_ns < 1_000_000 for r in recorded)
+    assert out.pushed["hands"] == 5 and out.pushed["phases"] == 5
