@@ -205,9 +205,9 @@ def main(argv: list[str] | None = None) -> int:
         from chronos_py.console.cli import check_console_args, open_console
         check_console_args(args)
         if args.lsl:
-            from chronos_py.lsl.outlet import LslUnavailable, _import_pylsl
+            from chronos_py.lsl import LslUnavailable, require_pylsl
             try:
-                _import_pylsl()
+                require_pylsl()
             except LslUnavailable as e:
                 raise ValueError(str(e)) from None
     except ValueError as e:

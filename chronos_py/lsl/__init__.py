@@ -7,6 +7,7 @@ and writes each clock measurement to the recording (``/lsl_clock``).
 """
 
 from .clock import ClockMapping, measure_mapping
-from .outlet import LslOutlet, LslUnavailable, STREAM_KINDS, source_id
+from .outlet import LslOutlet, LslUnavailable, STREAM_KINDS, require_pylsl, source_id
 
-__all__ = ["ClockMapping", "LslOutlet", "LslUnavailable", "STREAM_KINDS", "measure_mapping", "source_id"]
+__all__ = ["ClockMapping", "LslOutlet", "LslUnavailable", "STREAM_KINDS", "measure_mapping", "require_pylsl",
+           "source_id"]

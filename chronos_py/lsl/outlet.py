@@ -47,7 +47,7 @@ def source_id(session_id: str, kind: str, host: str | None = None) -> str:
     return f"chronos:{host or socket.gethostname()}:{session_id}:{kind}"
 
 
-def _import_pylsl():
+def require_pylsl():
     try:
         import pylsl
     except ImportError as exc:
@@ -91,7 +91,7 @@ class LslOutlet:
     def start(self, server_now: Callable[[], int]) -> "LslOutlet":
         """Create the outlets and measure the clock mapping; ``server_now``: the server clock
         (``Coordinator.now_ns``). Raises LslUnavailable."""
-        pylsl = self._pylsl = _import_pylsl()
+        pylsl = self._pylsl = require_pylsl()
         self._server_now = server_now
         n = len(self.roster)
         labels = {"hands": [f"p{p}" for p in self.roster] + ["tick"],

@@ -193,3 +193,21 @@ def test_periodic_resync_on_the_server_clock_records_no_drift():
     assert all(abs(r.drift_ns) < 1_000_000 for r in recorded), [r.drift_ns for r in recorded]
     assert all(r.uncertainty_ns < 1_000_000 for r in recorded)
     assert out.pushed["hands"] == 5 and out.pushed["phases"] == 5
+
+
+@pytest.mark.parametrize("error,needle", [("ImportError('No module named pylsl')", "needs pylsl"),
+                                          ("RuntimeError('LSL binary library file was not found')",
+                                           "cannot load liblsl")])
+def test_lsl_without_pylsl_or_liblsl_is_one_line_exit_2(tmp_path, error, needle):
+    import os
+    fake = tmp_path / "site" / "pylsl"
+    fake.mkdir(parents=True)
+    (fake / "__init__.py").write_text(f"raise {error}\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path / "site"), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run(SERVER + ["--listen", "tcp/127.0.0.1:0", "--no-multicast-scouting", "--lsl",
+                                   "--record", str(tmp_path / "rec")],
+                         capture_output=True, text=True, timeout=60, env=env)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0] and "--lsl" in lines[0], lines
+    assert not (tmp_path / "rec").exists()
