@@ -36,15 +36,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--check", action="store_true",
                    help="test the input device (--input) and exit: 0 when it works, 2 with what is "
                         "wrong (no window, no network)")
-    p.add_argument("--session", default=keys.DEFAULT_SESSION,
-                   help=f"session id (default {keys.DEFAULT_SESSION!r}; only if the server uses another)")
+    p.add_argument("--session", default=None, metavar="ID",
+                   help="session id, the key prefix the server printed (default: the one session live "
+                        "on the server's router; when several are live the client lists them and this "
+                        "is required)")
     p.add_argument("--input", default="mouse", metavar="DEVICE",
                    help="mouse (default), keyboard, file:PATH (recorded CSV time_ns,x) or leap")
     p.add_argument("--keyboard-speed", type=float, default=15.0, metavar="UNITS_PER_S",
                    help="keyboard ball speed, screen units per second (track = 10 units; default 15)")
     p.add_argument("--leap-range", default="-150,150", metavar="LO,HI",
                    help="Leap Motion fingertip x range in mm mapped to the track's ends (default -150,150)")
-    p.add_argument("--leap-hand", choices=("any", "left", "right"), default="any")
+    p.add_argument("--leap-hand", choices=("any", "left", "right"), default="any",
+                   help="which hand the Leap Motion follows: any (the first it sees; default), left or right")
     p.add_argument("--fullscreen", action="store_true", help="open fullscreen (F11 toggles)")
     p.add_argument("--size", default="1024x640", metavar="WxH", help="window size in pixels (default 1024x640)")
     p.add_argument("--fps", type=float, default=None,
@@ -170,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
 
     try:
-        keys.presence(args.session, args.participant)
+        keys.presence(args.session or keys.DEFAULT_SESSION, args.participant)
     except ValueError as err:
         return fail(str(err))
     try:

@@ -32,13 +32,15 @@ log = logging.getLogger("chronos.server")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from chronos_py.wire import keys
     from chronos_py.wire.zconfig import add_zenoh_args
 
     p = argparse.ArgumentParser(prog="chronos-server", description=__doc__.split("\n\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--session", default=None, help=f"session id (default {keys.DEFAULT_SESSION}; "
-                                                   "a protocol session uses its own)")
+    p.add_argument("--session", default=None, metavar="ID",
+                   help="session id: the key prefix chronos/<ID>/ of every message, printed as "
+                        "'SESSION <ID>' and recorded (default: the session's own generated id, so "
+                        "that sessions on one network or router never share keys; clients find it "
+                        "on the router)")
     g = p.add_argument_group("protocol (chronos_py.protocol)")
     g.add_argument("--protocol", default=None, help="protocol YAML (bundled name or path)")
     g.add_argument("--record", default=None, metavar="DIR", help="recording folder (default recordings/ "
@@ -233,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.synthetic and args.synthetic.isdigit():
             synth_ids = roster[: int(args.synthetic)]
     else:
-        session = args.session or keys.DEFAULT_SESSION
+        from chronos_py.protocol.session import new_session_id
+        session = args.session or new_session_id()  # unique by default: no two sessions share keys
         try:
             free_plan = _free_plan(args, roster, session)
         except ValueError as e:
@@ -318,6 +321,8 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"LISTENING {listen[0]}", flush=True)
             else:
                 print(f"CONNECTED {', '.join(connect)}", flush=True)
+            # the key prefix chronos/<id>/ (clients find it on the router; --session ID to choose)
+            print(f"SESSION {session}", flush=True)
             if plan is None and recorder is not None:
                 print(f"recording to {recorder.path}", flush=True)
             if lsl is not None:

@@ -17,14 +17,15 @@ import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from chronos_py.wire import keys
     from chronos_py.wire.zconfig import add_zenoh_args
 
     p = argparse.ArgumentParser(prog="chronos-synth", description=__doc__.split("\n\n")[1],
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--participants", default="1-5", help="ids: N (=1..N), 1-5, or 1,3,4 (default 1-5)")
     p.add_argument("--profile", default=None, help="participant profile (bundled name or YAML path)")
-    p.add_argument("--session", default=keys.DEFAULT_SESSION, help="session id (default %(default)s)")
+    p.add_argument("--session", default=None,
+                   help="session id, the key prefix the server printed (default: the one session live "
+                        "on the router; when several are live they are listed and this is required)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--no-exit-on-end", action="store_true", help="keep running after the 'end' event")
@@ -53,6 +54,9 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         pids = parse_participants(args.participants)
+        if args.session is not None:
+            from chronos_py.wire import keys
+            keys.check_session(args.session)
         if args.profile:
             from chronos_py.profiles import ProfileError, load_profile
             try:
@@ -86,9 +90,13 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGTERM, _stop)
     signal.signal(signal.SIGINT, _stop)
+    from chronos_py.wire.discovery import NoSession, SeveralSessions
     try:
         with runner:
             sent = runner.run()
+    except (NoSession, SeveralSessions) as e:
+        print(f"chronos-synth: {e}", file=sys.stderr)
+        return 2
     except Exception as e:  # noqa: BLE001 - e.g. cannot connect
         print(f"chronos-synth: {type(e).__name__}: {e}", file=sys.stderr)
         return 1

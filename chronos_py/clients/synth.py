@@ -387,11 +387,14 @@ class SynthRunner:
     A context manager; ``run()`` blocks. ``exit_on_end``: return when the control says "end".
     """
 
-    def __init__(self, humans: dict[int, HumanParams], zenoh_config, session: str = keys.DEFAULT_SESSION,
+    def __init__(self, humans: dict[int, HumanParams], zenoh_config, session: str | None = keys.DEFAULT_SESSION,
                  seed: int = 0, rate_hz: float = 40.0, duration_s: float | None = None,
                  exit_on_end: bool = True, answer_delay_s: float = 0.5,
-                 align_lead_ms: float | None = None, view_channel: bool = True):
-        self.session_id = keys.check_session(session)
+                 align_lead_ms: float | None = None, view_channel: bool = True,
+                 discover_wait_s: float = 30.0):
+        #: None: the one session live on the router, found on entry (chronos_py.wire.discovery)
+        self.session_id = None if session is None else keys.check_session(session)
+        self.discover_wait_s = float(discover_wait_s)
         self.cfg = zenoh_config
         self.rate_hz = rate_hz
         self.duration_s = duration_s
@@ -427,8 +430,12 @@ class SynthRunner:
         import zenoh
 
         self._z = zenoh.open(self.cfg)
-        s = self.session_id
         try:
+            if self.session_id is None:
+                from chronos_py.wire.discovery import find_session
+                self.session_id = find_session(self._z, wait_s=self.discover_wait_s, stop=self.stop_event)
+                log.info("joining session %s (the one live on the router)", self.session_id)
+            s = self.session_id
             for pid in self.humans:
                 self._pubs[pid] = self._z.declare_publisher(keys.hand(s, pid))
                 if self.view_channel:

@@ -154,8 +154,8 @@ class SessionPlan:
     resume: ResumeState | None = None
     #: per protocol policy name: file, path, sha256, metadata (the recording's "policies" record)
     policies: dict[str, dict] = field(default_factory=dict)
-    #: the Zenoh key namespace (``chronos/<wire_session>/...``) clients join; not the recording's
-    #: session id (clients cannot guess a generated id). ``--session``, default "default".
+    #: the Zenoh key namespace (``chronos/<wire_session>/...``) clients join: the session id
+    #: unless ``--session`` chose another (clients find it on the router without being told)
     wire_session: str = "default"
 
     @property
@@ -281,8 +281,8 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path | None =
     protocol: a path or a bundled bare name (ignored when resuming: the recorded protocol is
     used, a warning is printed if it names another one). record_dir: the recording folder
     (default: the resumed recording's folder when resuming, else ``recordings``). seed: schedule seed override (new
-    sessions only). session: the wire session (Zenoh namespace) clients join; default
-    "default", or the recorded one when resuming. Raises ProtocolError / ResumeError /
+    sessions only). session: the wire session (Zenoh namespace) clients join; default the
+    session id (a resumed session keeps the prefix it recorded). Raises ProtocolError / ResumeError /
     PreflightError (recording folder not writable) with a clear message.
     """
     from chronos_py.wire import keys
@@ -334,7 +334,10 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path | None =
                     raise ResumeError(f"cannot resume: policy {name!r} ({info.get('file')}) is not "
                                       "where the recording says, or has changed") from None
             plan.policies = recorded
-        plan.wire_session = session or reader.metadata["session"].get("wire_session") or keys.DEFAULT_SESSION
+        # the resumed session keeps its key prefix (an old recording's shared "default" gives way
+        # to the session's own id)
+        recorded = reader.metadata["session"].get("wire_session") or ""
+        plan.wire_session = session or (recorded if recorded not in ("", keys.DEFAULT_SESSION) else sid)
     else:
         record_dir = Path(record_dir) if record_dir is not None else Path("recordings")
         if protocol is None:
@@ -349,7 +352,7 @@ def prepare_session(protocol: str | Path | None, record_dir: str | Path | None =
         sid = new_session_id()
         plan = SessionPlan(spec, text, proto_file, schedule, sid, record_dir, record_dir / f"{sid}.mcap")
         plan.policies = policy_metadata(spec, plan.protocol_file)
-        plan.wire_session = session or keys.DEFAULT_SESSION
+        plan.wire_session = session or sid  # the key prefix is the session's own id by default
     from chronos_py.security.preflight import check_recording_dir
     check_recording_dir(record_dir)  # a clear error now, not mid-session
     return plan

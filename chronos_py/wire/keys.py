@@ -17,7 +17,12 @@ chronos/<session>/server               server          liveliness token (no payl
 =====================================  ==============  ==================================
 
 ``<pid>`` is the participant number in decimal (1, 2, ...). ``<session>`` is the session id
-(letters, digits, ``-``, ``_``; default ``default``).
+(letters, digits, ``-``, ``_``): by default the server's own generated id (the one it prints and
+records), so that two sessions never share keys; ``chronos-server --session ID`` chooses it.
+
+A client that is not told the id finds the sessions live on its router with a liveliness query
+on :data:`SERVERS_ALL` (``chronos/*/server``): one reply per live session's server token, whose
+key names the session (:func:`session_of`).
 """
 
 from __future__ import annotations
@@ -96,6 +101,18 @@ def status(session: str, pid: int | str) -> str:
 
 def server_presence(session: str) -> str:
     return f"{_base(session)}/server"
+
+
+#: every live session's server token (a liveliness query here lists the live sessions)
+SERVERS_ALL = f"{PREFIX}/*/server"
+
+
+def session_of(key: str) -> str:
+    """The session id of a server token's key (``chronos/<session>/server``); ValueError if none."""
+    parts = str(key).split("/")
+    if len(parts) != 3 or parts[0] != PREFIX or parts[2] != "server":
+        raise ValueError(f"key {key!r} is not a session's server token ({PREFIX}/<session>/server)")
+    return check_session(parts[1])
 
 
 def hand_all(session: str) -> str:

@@ -2,7 +2,9 @@
 
 :class:`ParticipantLink` (a context manager) opens a client-mode Zenoh session to the server's
 router, retrying every second until the router is there (a Zenoh client session cannot be opened
-without one; once open, Zenoh reconnects by itself when the router comes back). On the session it:
+without one; once open, Zenoh reconnects by itself when the router comes back). Without a session
+id it joins the one session live on the router (waiting while there is none; refusing, with the
+live ids listed, when there are several). On the session it:
 
 * checks that no other client holds this participant's presence token, then declares it
   (liveliness ``presence/<pid>``);
@@ -29,6 +31,7 @@ import zenoh
 
 from chronos_py.wire import keys
 from chronos_py.wire.codec import WireError, decode, encode
+from chronos_py.wire.discovery import NoSession, SeveralSessions, find_session
 from chronos_py.wire.messages import (Admission, AnswerAck, ClockPing, ClockPong, ControlEvent,
                                       HandSample, QuestionnaireAnswer, QuestionnairePrompt, View)
 
@@ -47,11 +50,13 @@ class ParticipantLink:
     is consumed by ``zenoh.open``). ``log(str)`` receives console messages.
     """
 
-    def __init__(self, model: ClientModel, participant: int, session: str,
+    def __init__(self, model: ClientModel, participant: int, session: str | None,
                  config_factory: Callable[[], zenoh.Config], instance: int, device: str = "other",
                  clock_ns: Callable[[], int] = time.monotonic_ns, log: Callable[[str], None] = print,
                  retry_s: float = RETRY_S):
-        self.model, self.pid, self.session_id = model, int(participant), keys.check_session(session)
+        self.model, self.pid = model, int(participant)
+        #: None until found: the one session live on the router (chronos_py.wire.discovery)
+        self.session_id = None if session is None else keys.check_session(session)
         self._config_factory, self.instance, self.device = config_factory, int(instance), device
         self._clock, self._log, self.retry_s = clock_ns, log, retry_s
         self._z: zenoh.Session | None = None
@@ -119,6 +124,8 @@ class ParticipantLink:
                     self._log(f"chronos-client: cannot connect yet ({msg}); retrying every {self.retry_s:g} s")
                 self._stop.wait(self.retry_s)
                 continue
+            if self.session_id is None and not self._discover(z):
+                continue
             try:
                 self._setup(z)
             except Exception as err:
@@ -130,6 +137,28 @@ class ParticipantLink:
             pending = self.model.pending_answer()
             if pending is not None and self._clock() - pending.sent_ns >= int(RESEND_S * 1e9) - 1_000_000:
                 self._put_answer(pending.question_id, pending.choice)
+
+    def _discover(self, z: zenoh.Session) -> bool:
+        """Find the one session live on the router (waiting while there is none); False, with
+        the session closed, when stopped or when several are live (listed, the client refuses)."""
+        waited = 0
+        while not self._stop.is_set():
+            try:
+                self.session_id = find_session(z, timeout_s=1.0)
+                self._log(f"chronos-client: joining session {self.session_id} (the one live on the router)")
+                return True
+            except SeveralSessions as err:
+                self._log(f"chronos-client: {err}")
+                self.model.reject_locally("several_sessions", f"{err}.")
+                self._stop.set()
+            except NoSession:
+                if waited in (0, 5) or waited % 30 == 0:
+                    self._log("chronos-client: connected to the router, no session live on it yet; waiting")
+                waited += 1
+                self.model.set_link(False, self.connect_attempts, "no session live on the server yet")
+                self._stop.wait(self.retry_s)
+        z.close()
+        return False
 
     def _setup(self, z: zenoh.Session) -> None:
         s, pid = self.session_id, self.pid

@@ -239,7 +239,8 @@ class Renderer:
         elif sc == "rejected":
             self.surface.fill(COLORS["error_bg"])
             head = {"unknown_participant": f"Participant number {snap.participant} is not part of this session.",
-                    "taken": f"Participant number {snap.participant} is already in use on another computer."
+                    "taken": f"Participant number {snap.participant} is already in use on another computer.",
+                    "several_sessions": "Several sessions are running on this server."
                     }.get(snap.admission or "", "This computer cannot take part.")
             bottom = self._big(head, 0.30, 0.06, (255, 255, 255))
             if snap.admission_message:

@@ -175,8 +175,9 @@ class ClientModel:
     def reject_locally(self, status: str, message: str) -> None:
         """A rejection found by the client itself (e.g. the number's presence token is held)."""
         with self._lock:
-            self._s.admission = Admission(participant=self.participant, status=status,  # type: ignore[arg-type]
-                                          message=message, server_time_ns=0)
+            # not validated: a local status ("several_sessions") is not one the server sends
+            self._s.admission = Admission.model_construct(v=1, participant=self.participant, status=status,
+                                                          message=message, instance=None, server_time_ns=0)
 
     def set_server_alive(self, alive: bool, now_ns: int) -> None:
         with self._lock:
@@ -210,7 +211,7 @@ class ClientModel:
     def rejected(self) -> bool:
         """True once the server (or the client itself) refused this participant number."""
         adm = self._s.admission
-        return adm is not None and adm.status in ("unknown_participant", "taken")
+        return adm is not None and adm.status in ("unknown_participant", "taken", "several_sessions")
 
     def server_offset_ns(self) -> int | None:
         with self._lock:

@@ -1,0 +1,84 @@
+"""Finding the live session on a router without being told its id.
+
+Every server holds the liveliness token ``chronos/<session>/server`` while it runs
+(:func:`chronos_py.wire.keys.server_presence`). A liveliness query on
+:data:`~chronos_py.wire.keys.SERVERS_ALL` (``chronos/*/server``) is answered by Zenoh itself, with
+one reply per live token anywhere on the router mesh, so a client lists the live sessions with
+no server-side code and no extra key. :func:`find_session` returns the one live session, waits
+while there is none (the server is not up yet), and raises :class:`SeveralSessions` (listing
+them) when more than one is live: the client must then be told which one (``--session``).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from . import keys
+
+__all__ = ["NoSession", "SeveralSessions", "find_session", "live_sessions", "SETTLE_S"]
+
+#: seconds between the query that found one session and the one that confirms it
+SETTLE_S = 1.5
+
+
+class NoSession(LookupError):
+    """No session is live on the router (yet)."""
+
+
+class SeveralSessions(LookupError):
+    """More than one session is live on the router; ``sessions`` lists their ids."""
+
+    def __init__(self, sessions: list[str]):
+        self.sessions = list(sessions)
+        super().__init__(f"{len(self.sessions)} sessions are live on this router: "
+                         f"{', '.join(self.sessions)}; choose one with --session ID")
+
+
+def live_sessions(z, timeout_s: float = 1.0) -> list[str]:
+    """The ids of the sessions whose server token is live on ``z``'s router mesh (sorted)."""
+    found = set()
+    for reply in z.liveliness().get(keys.SERVERS_ALL, timeout=timeout_s):
+        ok = reply.ok
+        if ok is None:
+            continue
+        try:
+            found.add(keys.session_of(str(ok.key_expr)))
+        except ValueError:
+            continue  # a token under the pattern that is not a valid session id: not a session
+    return sorted(found)
+
+
+def find_session(z, wait_s: float = 0.0, poll_s: float = 0.5, timeout_s: float = 1.0,
+                 settle_s: float = SETTLE_S, stop: threading.Event | None = None) -> str:
+    """The id of the one session live on ``z``'s router; waits up to ``wait_s`` for one to appear.
+
+    One session found is confirmed by a second query ``settle_s`` later (a session that has just
+    opened may not know every router yet: a peer with scouting on finds them one by one).
+    Raises :class:`SeveralSessions` as soon as more than one is live, :class:`NoSession` when none
+    appeared within ``wait_s`` (or ``stop`` was set).
+    """
+    deadline = time.monotonic() + max(0.0, wait_s)
+    while True:
+        sessions = live_sessions(z, timeout_s)
+        if len(sessions) == 1:
+            if settle_s > 0:
+                if stop is not None:
+                    stop.wait(settle_s)
+                else:
+                    time.sleep(settle_s)
+                sessions = sorted(set(sessions) | set(live_sessions(z, timeout_s)))
+                if len(sessions) > 1:
+                    raise SeveralSessions(sessions)
+            return sessions[0]
+        if len(sessions) > 1:
+            raise SeveralSessions(sessions)
+        left = deadline - time.monotonic()
+        if left <= 0 or (stop is not None and stop.is_set()):
+            raise NoSession("no session is live on this router (no server token "
+                            f"{keys.SERVERS_ALL} answered)")
+        if stop is not None:
+            if stop.wait(min(poll_s, left)):
+                raise NoSession("stopped while waiting for a session")
+        else:
+            time.sleep(min(poll_s, left))
