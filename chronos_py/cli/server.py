@@ -12,8 +12,10 @@ avatar, one view per participant per tick) and either
   optional questionnaire -> end.
 
 ``--synthetic N`` (or ``1-5``) also starts that many synthetic humans (chronos-synth) in a child
-process connected to this server. The first line on stdout is ``LISTENING <endpoint>`` with the
-real port (``:0`` picks a free one).
+process connected to this server, and gives them this session's id. The first line on stdout is
+``LISTENING <endpoint>`` with the real port (``:0`` picks a free one), the second
+``SESSION <id>``: the key prefix ``chronos/<id>/`` (the session's own generated id unless
+``--session`` chooses one), which clients find on the router by themselves.
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ log = logging.getLogger("chronos.server")
 def build_parser() -> argparse.ArgumentParser:
     from chronos_py.wire.zconfig import add_zenoh_args
 
-    p = argparse.ArgumentParser(prog="chronos-server", description=__doc__.split("\n\n")[1],
+    p = argparse.ArgumentParser(prog="chronos-server", description=__doc__.split("\n", 2)[2].strip(),
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--session", default=None, metavar="ID",
                    help="session id: the key prefix chronos/<ID>/ of every message, printed as "
@@ -51,11 +53,15 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument("--seed", type=int, default=None, help="schedule / slot seed")
     f = p.add_argument_group("free session (without --protocol)")
     f.add_argument("--participants", default="5", help="roster: N (=1..N), 1-5 or 1,3,4 (default 5)")
-    f.add_argument("--graph", default="ring", choices=("ring", "complete", "star", "path", "solo", "custom"))
+    f.add_argument("--graph", default="ring", choices=("ring", "complete", "star", "path", "solo", "custom"),
+                   help="who sees whom: ring (default), complete, star, path, solo (nobody), or custom "
+                        "(--edges)")
     f.add_argument("--edges", default=None, help="custom graph edges by participant id, e.g. 1-2,2-3 "
                                                  "(i-j: i sees j, and j sees i unless --directed)")
     f.add_argument("--directed", action="store_true", help="directed graph")
-    f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"))
+    f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"),
+                   help="the virtual player: ca (a trained policy, --policy), naive, fixed (constant "
+                        "frequency, --fixed-omega) or none (default)")
     f.add_argument("--policy", default="ca_plan_obs.pt",
                    help="CA policy (bundled name or path; default %(default)s, the delay-robust one, docs/policies.md)")
     f.add_argument("--fixed-omega", type=float, default=4.0, help="fixed avatar frequency, rad/s")
@@ -65,14 +71,19 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--wait-timeout", type=float, default=60.0,
                    help="start anyway after S seconds of waiting for the roster (default 60)")
     f.add_argument("--questionnaire", action="store_true", help="ask the avatar question after the trial")
-    f.add_argument("--questionnaire-timeout", type=float, default=10.0)
+    f.add_argument("--questionnaire-timeout", type=float, default=10.0, metavar="S",
+                   help="seconds each participant has to answer the questionnaire (default 10)")
     s = p.add_argument_group("synthetic humans")
     s.add_argument("--synthetic", default=None, metavar="N|IDS",
                    help="start synthetic humans: N (=1..N) or ids like 1-2")
-    s.add_argument("--synthetic-profile", default=None, help="their participant profile")
-    s.add_argument("--synthetic-seed", type=int, default=0)
+    s.add_argument("--synthetic-profile", default=None, metavar="NAME|PATH",
+                   help="the synthetic humans' participant profile (bundled name in participants/, or a "
+                        "YAML path; default: chronos-synth's built-in humans)")
+    s.add_argument("--synthetic-seed", type=int, default=0,
+                   help="seed of the synthetic humans' random draws (default 0)")
     t = p.add_argument_group("coordinator")
-    t.add_argument("--tick-hz", type=float, default=40.0)
+    t.add_argument("--tick-hz", type=float, default=40.0,
+                   help="coordinator rate: ticks (one view per participant each) per second (default 40)")
     t.add_argument("--realtime", action="store_true",
                    help="run the tick thread (and, below it, the hand-sample ingest thread) with "
                         "SCHED_FIFO (Linux, root/CAP_SYS_NICE) and lower the GIL switch interval to "
@@ -100,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="accounts for Zenoh user/password authentication and the router's per-participant "
                         "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
                         "taken from the command line. Without it the server runs UNAUTHENTICATED")
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     from chronos_py.console.cli import add_console_args
     add_console_args(p)
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
@@ -287,7 +298,9 @@ def main(argv: list[str] | None = None) -> int:
             recorder = plan.open_recorder(_policy_metadata_for(args, session, listen, connect))
         elif args.record:
             from chronos_py.recording.writer import Recorder
-            rec_path = Path(args.record) / f"{session}-{time.strftime('%Y%m%d-%H%M%S')}.mcap"
+            # a generated id already names the time; a chosen one gets it appended
+            name = session if args.session is None else f"{session}-{time.strftime('%Y%m%d-%H%M%S')}"
+            rec_path = Path(args.record) / f"{name}.mcap"
             recorder = Recorder(rec_path, session_id=session)
             free_plan.recording_path = recorder.path
         sink, live = _live_sink(args, recorder)

@@ -4,8 +4,9 @@ Synthetic humans for headless sessions: each subscribes to its own view, estimat
 the balls it sees (Algorithm 1) after a visuomotor reaction delay, integrates its own Kuramoto
 dynamics (natural frequency with per-step jitter, coupling) and publishes its hand position at
 40 Hz with asymmetric amplitudes and motor noise (see chronos_py.clients.synth). Without
---profile a built-in default is used. Ends on the session's "end" event, after --duration
-seconds, or on Ctrl-C.
+--profile a built-in default is used. Without --session they join the one session live on the
+router (listing the ids and stopping when several are). Ends on the session's "end" event, after
+--duration seconds, or on Ctrl-C.
 """
 
 from __future__ import annotations
@@ -39,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--parent-pid", type=int, default=None, metavar="PID",
                    help="end when process PID ends, even if it is killed (chronos-server --synthetic "
                         "sets it to its own pid)")
-    p.add_argument("-v", "--verbose", action="store_true")
+    p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
     return p
 

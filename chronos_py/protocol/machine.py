@@ -356,9 +356,9 @@ class SessionMachine:
         shown = frozenset(present)
         if shown != self._waiting_shown:  # re-announced whenever someone joins or leaves
             self._waiting_shown = shown
-            n_in = len(present & set(self.expected))
-            out.append(SetState("waiting", self.current.index, None,
-                                f"Waiting for participants ({n_in}/{len(self.expected)} present)",
+            # the counts are the event's own fields (present, expected), current in every re-send;
+            # a count written into the message would go stale between two announcements
+            out.append(SetState("waiting", self.current.index, None, "Waiting for participants",
                                 n_trials=self.n_trials, expected=len(self.expected)))
             if not self._waiting_recorded:
                 self._waiting_recorded = True

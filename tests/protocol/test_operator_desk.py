@@ -232,9 +232,9 @@ def test_event_log_joins_leaves_notices_and_the_waiting_line():
     m.step(Observation(w.now, set(w.present), notices=[obs_notice]))
     log = [(e.kind, e.pid) for e in m.desk.status().events]
     assert log == [("join", 1), ("join", 2), ("join", 3), ("leave", 1), ("refused", 7)]
-    waiting = [c.message for c in w.cmds if isinstance(c, SetState) and c.state == "waiting"]
-    assert waiting == ["Waiting for participants (2/5 present)", "Waiting for participants (3/5 present)",
-                       "Waiting for participants (2/5 present)"]
+    # re-announced at each join and leave; the counts travel as the event's present / expected
+    waiting = [(c.message, c.expected) for c in w.cmds if isinstance(c, SetState) and c.state == "waiting"]
+    assert waiting == [("Waiting for participants", 5)] * 3
     assert len([s for s in w.records(SessionEvent) if s.event == "waiting"]) == 1
 
 
