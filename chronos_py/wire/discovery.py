@@ -16,10 +16,7 @@ import time
 
 from . import keys
 
-__all__ = ["NoSession", "SeveralSessions", "find_session", "live_sessions", "SETTLE_S"]
-
-#: seconds between the query that found one session and the one that confirms it
-SETTLE_S = 1.5
+__all__ = ["NoSession", "SeveralSessions", "find_session", "live_sessions"]
 
 
 class NoSession(LookupError):
@@ -50,26 +47,17 @@ def live_sessions(z, timeout_s: float = 1.0) -> list[str]:
 
 
 def find_session(z, wait_s: float = 0.0, poll_s: float = 0.5, timeout_s: float = 1.0,
-                 settle_s: float = SETTLE_S, stop: threading.Event | None = None) -> str:
+                 stop: threading.Event | None = None) -> str:
     """The id of the one session live on ``z``'s router; waits up to ``wait_s`` for one to appear.
 
-    One session found is confirmed by a second query ``settle_s`` later (a session that has just
-    opened may not know every router yet: a peer with scouting on finds them one by one).
-    Raises :class:`SeveralSessions` as soon as more than one is live, :class:`NoSession` when none
-    appeared within ``wait_s`` (or ``stop`` was set).
+    The router answers from its table of the whole mesh's tokens, so one query sees every
+    session live on the mesh. Raises :class:`SeveralSessions` as soon as more than one is live,
+    :class:`NoSession` when none appeared within ``wait_s`` (or ``stop`` was set).
     """
     deadline = time.monotonic() + max(0.0, wait_s)
     while True:
         sessions = live_sessions(z, timeout_s)
         if len(sessions) == 1:
-            if settle_s > 0:
-                if stop is not None:
-                    stop.wait(settle_s)
-                else:
-                    time.sleep(settle_s)
-                sessions = sorted(set(sessions) | set(live_sessions(z, timeout_s)))
-                if len(sessions) > 1:
-                    raise SeveralSessions(sessions)
             return sessions[0]
         if len(sessions) > 1:
             raise SeveralSessions(sessions)

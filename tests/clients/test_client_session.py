@@ -43,7 +43,7 @@ from chronos_py.wire.zconfig import free_tcp_port, make_config  # noqa: E402
 
 pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
-SESSION = keys.DEFAULT_SESSION
+SESSION = None   # the links find the server's session on the router
 PID = 3
 SHOTS = Path(os.environ.get("CHRONOS_TEST_SCREENSHOTS", "")) if os.environ.get("CHRONOS_TEST_SCREENSHOTS") else None
 
@@ -77,6 +77,7 @@ class Server:
                 assert self.proc.poll() is None, "".join(self.output)
                 continue
             if line.startswith("LISTENING "):
+                self.session = self.lines.get(timeout=timeout).split()[1]   # "SESSION <id>" follows
                 return line.split()[1]
         raise AssertionError("server did not print LISTENING:\n" + "".join(self.output))
 
@@ -97,7 +98,7 @@ class Server:
 class Spy:
     """An independent raw Zenoh subscriber on one participant's keys (client mode)."""
 
-    def __init__(self, endpoint: str, pid: int = PID):
+    def __init__(self, endpoint: str, session: str, pid: int = PID):
         # The server prints LISTENING as it starts its router: retry until the router answers.
         end = time.monotonic() + 15
         while True:
@@ -114,11 +115,11 @@ class Spy:
         self.acks: list[AnswerAck] = []
         self.controls: list[ControlEvent] = []
         self._subs = [
-            self.z.declare_subscriber(keys.view(SESSION, pid), self._view),
-            self.z.declare_subscriber(keys.hand(SESSION, pid), self._hand),
-            self.z.declare_subscriber(keys.answer(SESSION, pid), self._answer),
-            self.z.declare_subscriber(keys.ack(SESSION, pid), self._ack),
-            self.z.declare_subscriber(keys.control(SESSION), self._control),
+            self.z.declare_subscriber(keys.view(session, pid), self._view),
+            self.z.declare_subscriber(keys.hand(session, pid), self._hand),
+            self.z.declare_subscriber(keys.answer(session, pid), self._answer),
+            self.z.declare_subscriber(keys.ack(session, pid), self._ack),
+            self.z.declare_subscriber(keys.control(session), self._control),
         ]
 
     def _view(self, s):
@@ -188,7 +189,7 @@ def test_a_whole_session_on_screen(tmp_path, shots_dir):
     server = Server(free_tcp_port(), "--participants", "3", "--synthetic", "1-2", "--countdown", "2",
                     "--duration", "5", "--questionnaire", "--questionnaire-timeout", "8",
                     "--avatar", "naive", "--wait-timeout", "20")
-    spy = Spy(server.endpoint)
+    spy = Spy(server.endpoint, server.session)
     logs: list[str] = []
     others: list[ParticipantLink] = []
     try:
@@ -325,8 +326,10 @@ def _wait_for_state(spy, state, timeout=20):
 def test_server_loss_shown_and_reconnect_by_itself(tmp_path, shots_dir):
     shots_dir = shots_dir / "faults"
     port = free_tcp_port()
+    # the restarted server keeps the session's id (as --resume does): a server under another id
+    # is another session, which a client never joins by itself
     args = ("--participants", "3", "--synthetic", "1-2", "--countdown", "1", "--duration", "30",
-            "--avatar", "none", "--wait-timeout", "20")
+            "--avatar", "none", "--wait-timeout", "20", "--session", "comeback")
     server = Server(port, *args)
     logs: list[str] = []
     try:

@@ -30,7 +30,7 @@ def test_new_session_plan_and_recorder_metadata(lab, tmp_path):
     plan = prepare_session(lab, tmp_path / "rec", seed=11)
     assert plan.schedule.seed == 11 and len(plan.schedule) == 6 and plan.first_trial == 0
     assert plan.recording_path == tmp_path / "rec" / f"{plan.session_id}.mcap"
-    assert plan.wire_session == "default" and plan.part == 0
+    assert plan.wire_session == plan.session_id and plan.part == 0   # the key prefix is the id
     assert plan.policies["ca"]["file"] == "pol.pt" and len(plan.policies["ca"]["sha256"]) == 64
     assert plan.policy_path("ca").endswith("pol.pt")
     with plan.open_recorder({"server": {"tick_hz": 40}}) as rec:
@@ -43,7 +43,7 @@ def test_new_session_plan_and_recorder_metadata(lab, tmp_path):
     assert json.loads(md["roster"]["expected"]) == [1, 2, 3, 4, 5]
     assert json.loads(md["policies"]["json"])["ca"]["metadata"] == {"kind": "ca_dqn_v1", "dt": 0.025}
     assert md["server"]["tick_hz"] == "40" and md["software"]["chronos_py"]
-    assert md["session"]["wire_session"] == "default" and "hostname" in md["host"]
+    assert md["session"]["wire_session"] == plan.session_id and "hostname" in md["host"]
 
 
 def test_clear_errors_before_anything_starts(lab, tmp_path):
