@@ -132,7 +132,13 @@ def clock_pong_all(session: str) -> str:
 
 
 def participant_of(key: str) -> int:
-    """The participant id that ends ``key`` (e.g. ``chronos/s/hand/3`` -> 3); ValueError if none."""
+    """The participant id that ends ``key`` (e.g. ``chronos/s/hand/3`` -> 3); ValueError if none.
+
+    A key with a wildcard (``chronos/*/hand/3``, ``chronos/**``) is refused: Zenoh delivers a put
+    on such an expression to every matching subscriber, i.e. to every session's server, so it is
+    never one participant's key of one session."""
+    if "*" in str(key):
+        raise ValueError(f"key {key!r} is a wildcard expression, not one participant's key of one session")
     last = str(key).rsplit("/", 1)[-1]
     if not _PID_RE.match(last):
         raise ValueError(f"key {key!r} does not end in a participant id (1..9999)")

@@ -105,3 +105,64 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
     # (skipped ticks are counted): compare with the nominal rate at most
     assert tick_rate >= 0.95 * min(quiet[1], 40.0), (tick_rate, quiet)
     assert missed_after - missed_before <= quiet[2] + 2
+
+
+def test_cross_session_input_never_reaches_the_other_session(port):
+    """Two sessions on one router, the same participant numbers and the same client instances
+    in both (synthetic humans with one seed). A hostile client publishes a duplicate on the
+    second session's keys, and puts / declares on wildcard keys that Zenoh delivers to every
+    session (``chronos/*/hand/1``, ``chronos/**``, a ``chronos/*/presence/3`` token, an answer on
+    ``chronos/*/answer/1``). The first session sees none of the second's input; every wildcard is
+    refused as a bad key (counted) in each session, never taken as a participant's sample or
+    presence; the legitimate participants of both sessions are accepted without one rejection."""
+    recs = {"s1": {"hand": Counter(), "rejected": []}, "s2": {"hand": Counter(), "rejected": []}}
+
+    def sink_of(name):
+        def sink(topic, msg, t):
+            if topic == "/hand":
+                recs[name]["hand"][(msg.participant, msg.instance)] += 1
+            elif topic == "/rejected":
+                recs[name]["rejected"].append(msg.kind)
+        return sink
+
+    with Coordinator(session="s1", zenoh_config=router_config(port), sink=sink_of("s1"), roster={1, 2, 3}) as c1, \
+            Coordinator(session="s2", zenoh_config=client_config(port), sink=sink_of("s2"), roster={1, 2, 3}) as c2:
+        runners = [SynthRunner(default_humans([1, 2], seed=1), client_config(port), session=s, seed=1,
+                               duration_s=4.0) for s in ("s1", "s2")]
+        assert runners[0].instance == runners[1].instance   # the same instances in both sessions
+        with runners[0], runners[1]:
+            threads = [threading.Thread(target=r.run) for r in runners]
+            for th in threads:
+                th.start()
+            assert wait_for(lambda: c1.present() == {1, 2} and c2.present() == {1, 2})
+            for c in (c1, c2):
+                c.apply_trial(TrialSpec(participants=(1, 2, 3), graph="complete", trial_index=0))
+                c.set_state("trial", 0)
+            time.sleep(0.5)
+            hz = zenoh.open(client_config(port))
+            try:
+                token = hz.liveliness().declare_token("chronos/*/presence/3")
+                for i in range(5):
+                    hz.put(keys.hand("s2", 1), hand(1, 10**9 + i, instance=4242))   # s2's duplicate
+                    hz.put("chronos/*/hand/1", hand(1, 2 * 10**9 + i, instance=4343))
+                    hz.put("chronos/*/hand/3", hand(3, i, instance=4444))
+                    hz.put("chronos/**", hand(3, 100 + i))
+                    hz.put("chronos/*/answer/1", json.dumps(dict(v=1, participant=1, question_id="q",
+                                                                 choice=1, client_time_ns=1)).encode())
+                    time.sleep(0.05)
+                time.sleep(0.8)
+                present = (c1.present(), c2.present())
+                token.undeclare()
+            finally:
+                hz.close()
+            for th in threads:
+                th.join()
+        stats = (c1.stats(), c2.stats())
+    legit = {(pid, runners[0].instance[pid]) for pid in (1, 2)}
+    for name, st in zip(("s1", "s2"), stats):
+        r = recs[name]
+        assert set(r["hand"]) == legit, (name, r["hand"])           # no foreign instance recorded
+        assert st["rejected"].get("bad_key", 0) >= 10, (name, st["rejected"])   # the wildcard puts
+        assert 3 not in present[0] and 3 not in present[1]
+    assert set(recs["s1"]["rejected"]) == {"bad_key"}                 # nothing of s2's reached s1
+    assert recs["s2"]["rejected"].count("duplicate_participant") == 5
