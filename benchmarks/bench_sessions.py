@@ -5,7 +5,7 @@ session of 5 participants (ring, no avatar, recording to MCAP) at 40 Hz with its
 humans (``--synthetic 5``: one ``chronos-synth`` child each), every session under its own
 generated key prefix. By default each server embeds its own router on its own loopback port;
 ``--mesh`` makes servers 2..N join server 1's router (``--connect``), so that every session's
-traffic goes through one router.
+traffic goes through one router; ``--realtime`` runs the servers' tick threads with SCHED_FIFO.
 
 For each N, per process (each session's server, from its closing line): ticks, missed deadlines,
 tick lateness p99, processing p50 / p99, hand samples accepted and rejected, and CPU seconds used
@@ -57,7 +57,7 @@ def _children(pid: int) -> list[int]:
         return []
 
 
-def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path) -> dict:
+def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path, realtime: bool = False) -> dict:
     """N concurrent free sessions of 5; per-session figures and the totals."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     procs, ports = [], []
@@ -70,6 +70,8 @@ def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path) -> dict:
         cmd = [str(BIN / "chronos-server"), *net, "--no-multicast-scouting", "--participants", "5",
                "--synthetic", "5", "--synthetic-seed", str(k), "--countdown", "1", "--duration", str(trial_s),
                "--wait-timeout", "60", "--record", str(workdir / f"n{n}-s{k}")]
+        if realtime:
+            cmd.append("--realtime")
         p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
                              start_new_session=True)
         line = p.stdout.readline()
@@ -118,7 +120,7 @@ def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path) -> dict:
                      "server_cpu_s": round(server_cpu[k], 2),
                      "synth_cpu_s": round(sum(v for (kk, _), v in synth_cpu.items() if kk == k), 2)})
     synth_total = sum(synth_cpu.values())
-    return {"n": n, "mesh": mesh, "trial_s": trial_s, "sessions": rows,
+    return {"n": n, "mesh": mesh, "realtime": realtime, "trial_s": trial_s, "sessions": rows,
             "missed_total": sum(r["missed"] for r in rows),
             "server_cpu_s_total": round(sum(r["server_cpu_s"] for r in rows), 2),
             "synth_cpu_s_total": round(synth_total, 2),
@@ -131,13 +133,15 @@ def main(argv=None) -> int:
                                                         "(the first, 1, is the baseline; default 1,2,3)")
     ap.add_argument("--trial-s", type=float, default=30.0, help="trial length of every session, s (default 30)")
     ap.add_argument("--mesh", action="store_true", help="servers 2..N join server 1's router")
+    ap.add_argument("--realtime", action="store_true",
+                    help="the servers' tick threads with SCHED_FIFO (chronos-server --realtime; needs root)")
     ap.add_argument("--json", action="store_true", help="print the results as JSON on the last line")
     args = ap.parse_args(argv)
     ns = [int(v) for v in args.sessions.split(",")]
     results = []
     with tempfile.TemporaryDirectory(prefix="bench_sessions_") as d:
         for n in ns:
-            r = run_sessions(n, args.trial_s, args.mesh, Path(d))
+            r = run_sessions(n, args.trial_s, args.mesh, Path(d), args.realtime)
             results.append(r)
     base = results[0]
     b_p50 = sum(s["proc_p50_ms"] for s in base["sessions"]) / len(base["sessions"])

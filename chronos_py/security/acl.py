@@ -9,7 +9,8 @@ participant account for participant N may, through the router, only
 * subscribe to and receive its own ``view/N``, ``prompt/N``, ``ack/N``, ``clock/ping/N``,
   ``status/N`` and the session's ``control`` key;
 * declare its own liveliness token ``presence/N``, and watch/query the liveliness of
-  ``presence/N`` and the server's token ``server``.
+  ``presence/N`` and the server's token ``server``; query ``chronos/*/server`` (finding the session
+  without its id), answered with this session's token only.
 
 Everything else (publishing as another participant, publishing a view or a control event,
 subscribing to another participant's view or to a wildcard such as ``chronos/<s>/**``) is
@@ -72,6 +73,10 @@ def participant_rules(session: str, pids: Iterable[int], rule_prefix: str) -> li
          "messages": ["liveliness_token"], "key_exprs": k_tok},
         {"id": f"{rule_prefix}:watch", "permission": "allow", "flows": ["ingress"],
          "messages": ["declare_liveliness_subscriber", "liveliness_query"], "key_exprs": k_live},
+        # finding the session without its id: the query may name every server token, the
+        # replies (watch-out) only this session's
+        {"id": f"{rule_prefix}:discover", "permission": "allow", "flows": ["ingress"],
+         "messages": ["liveliness_query"], "key_exprs": [keys.SERVERS_ALL]},
         {"id": f"{rule_prefix}:watch-out", "permission": "allow", "flows": ["egress"],
          "messages": ["liveliness_token", "reply"], "key_exprs": k_live},
     ]

@@ -43,7 +43,7 @@ def test_authenticated_session_and_impersonation_denied(tmp_path):
     secrets_file.write_text(yaml.safe_dump(secrets.model_dump(mode="json")))
     secrets_file.chmod(0o600)
     try:
-        server, _ = start_server(["--participants", "3", "--avatar", "naive", "--countdown", "1",
+        server, _ = start_server(["--session", S, "--participants", "3", "--avatar", "naive", "--countdown", "1",
                                   "--duration", "6", "--wait-timeout", "30", "--record", str(rec_dir),
                                   "--secrets", str(secrets_file), "--listen", ep, "--no-multicast-scouting"])
         procs.append(server)

@@ -146,7 +146,8 @@ class ClientModel:
             s = self._s
             self._contact(now_ns, ack.server_time_ns)
             a = s.answer
-            if a is not None and a.question_id == ack.question_id:
+            # an ack that echoes another choice is about an earlier answer to the same question
+            if a is not None and a.question_id == ack.question_id and ack.choice in (None, a.choice):
                 s.answer = AnswerStatus(a.question_id, a.choice, a.sent_ns, True, ack.accepted, ack.reason)
 
     def on_admission(self, adm: Admission, now_ns: int, instance: int | None = None) -> None:
