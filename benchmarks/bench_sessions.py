@@ -7,8 +7,8 @@ generated key prefix. By default each server embeds its own router on its own lo
 ``--mesh`` makes servers 2..N join server 1's router (``--connect``), so that every session's
 traffic goes through one router; ``--realtime`` runs the servers' tick threads with SCHED_FIFO.
 
-For each N, per process (each session's server, from its closing line): ticks, missed deadlines,
-tick lateness p99, processing p50 / p99, hand samples accepted and rejected, and CPU seconds used
+For each N, per process (each session's server, from its closing line): ticks, missed deadlines
+(over the whole run, and during its trial from the recording's /tick_stats), tick lateness p99, processing p50 / p99, hand samples accepted and rejected, and CPU seconds used
 by the server and its synthetic humans (from /proc); and in all: missed deadlines summed over the
 sessions. The baseline is N = 1 measured in the same run (the first entry of ``--sessions``
 should be 1): the ratio columns divide the mean per-session processing p50 / CPU by the baseline's.
@@ -55,6 +55,30 @@ def _children(pid: int) -> list[int]:
             return [int(v) for v in f.read().split()]
     except OSError:
         return []
+
+
+def trial_missed(rec_dir: Path) -> tuple[int, float]:
+    """(missed deadlines counted during the trial, the trial's overlap start/end on the server
+    clock) from the recording's cumulative /tick_stats and the /control trial interval."""
+    from chronos_py.recording.reader import RecordingReader
+
+    path = next(rec_dir.glob("*.mcap"))
+    t_start = t_end = None
+    stats = []
+    for m in RecordingReader(path, typed=False).messages(["/control", "/tick_stats"]):
+        if m.topic == "/control":
+            if m.message["state"] == "trial" and t_start is None:
+                t_start = m.message["server_time_ns"]
+            elif t_start is not None and m.message["state"] != "trial" and t_end is None:
+                t_end = m.message["server_time_ns"]
+        else:
+            stats.append((m.message["server_time_ns"], m.message["missed_deadlines"]))
+    if t_start is None or not stats:
+        return -1, 0.0
+    t_end = t_end or stats[-1][0]
+    before = max((c for t, c in stats if t <= t_start), default=0)
+    during = max((c for t, c in stats if t <= t_end), default=before)
+    return during - before, (t_end - t_start) / 1e9
 
 
 def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path, realtime: bool = False) -> dict:
@@ -117,11 +141,15 @@ def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path, realtime: bo
                      "missed": int(f.get("missed_deadlines", -1)), "late_p99_ms": f.get("late_p99_ms"),
                      "proc_p50_ms": f.get("proc_p50_ms"), "proc_p99_ms": f.get("proc_p99_ms"),
                      "accepted": int(f.get("accepted", 0)), "rejected": int(f.get("rejected", 0)),
+                     "trial_missed": None, "trial_s_recorded": None,
                      "server_cpu_s": round(server_cpu[k], 2),
                      "synth_cpu_s": round(sum(v for (kk, _), v in synth_cpu.items() if kk == k), 2)})
+    for k, row in enumerate(rows):
+        row["trial_missed"], row["trial_s_recorded"] = trial_missed(workdir / f"n{n}-s{k}")
     synth_total = sum(synth_cpu.values())
     return {"n": n, "mesh": mesh, "realtime": realtime, "trial_s": trial_s, "sessions": rows,
             "missed_total": sum(r["missed"] for r in rows),
+            "trial_missed_total": sum(r["trial_missed"] for r in rows),
             "server_cpu_s_total": round(sum(r["server_cpu_s"] for r in rows), 2),
             "synth_cpu_s_total": round(synth_total, 2),
             "load_avg": os.getloadavg()[0]}
@@ -146,17 +174,19 @@ def main(argv=None) -> int:
     base = results[0]
     b_p50 = sum(s["proc_p50_ms"] for s in base["sessions"]) / len(base["sessions"])
     b_cpu = base["server_cpu_s_total"] / base["n"]
-    print(f"{'N':>2} {'session':>7} {'ticks':>6} {'missed':>6} {'late p99':>9} {'proc p50':>9} {'proc p99':>9} "
-          f"{'accepted':>8} {'rejected':>8} {'server CPU s':>12}")
+    print(f"{'N':>2} {'session':>7} {'ticks':>6} {'missed':>6} {'in trial':>8} {'late p99':>9} {'proc p50':>9} "
+          f"{'proc p99':>9} {'accepted':>8} {'rejected':>8} {'server CPU s':>12}")
     for r in results:
         for s in r["sessions"]:
-            print(f"{r['n']:>2} {s['session']:>7} {s['ticks']:>6} {s['missed']:>6} {s['late_p99_ms']:>9.3f} "
+            print(f"{r['n']:>2} {s['session']:>7} {s['ticks']:>6} {s['missed']:>6} {s['trial_missed']:>8} "
+                  f"{s['late_p99_ms']:>9.3f} "
                   f"{s['proc_p50_ms']:>9.3f} {s['proc_p99_ms']:>9.3f} {s['accepted']:>8} {s['rejected']:>8} "
                   f"{s['server_cpu_s']:>12.2f}")
         p50 = sum(s["proc_p50_ms"] for s in r["sessions"]) / r["n"]
         r["proc_p50_ratio"] = round(p50 / b_p50, 3) if b_p50 else None
         r["server_cpu_ratio"] = round(r["server_cpu_s_total"] / r["n"] / b_cpu, 3) if b_cpu else None
-        print(f"{r['n']:>2} {'all':>7} missed {r['missed_total']} of {sum(s['ticks'] for s in r['sessions'])} ticks; "
+        print(f"{r['n']:>2} {'all':>7} missed {r['missed_total']} of {sum(s['ticks'] for s in r['sessions'])} ticks "
+              f"({r['trial_missed_total']} during the trials); "
               f"mean proc p50 x{r['proc_p50_ratio']} of one session; server CPU {r['server_cpu_s_total']} s "
               f"(x{r['server_cpu_ratio']} per session), synthetic humans {r['synth_cpu_s_total']} s; "
               f"load {r['load_avg']:.1f}")
