@@ -42,16 +42,20 @@ WAIT = ["--cfg", "connect/timeout_ms:30000",
 PORT_A, PORT_B = 17447, 17448
 TRIAL_S = 8
 
-#: a participant-5 observer on one router: prints every status/5 message it receives
+#: an observer on one router: prints every status/5 message it receives, and at the end the
+#: number of participant-5 hand samples that reached this router per session prefix
 OBSERVER = """
-import json, sys, zenoh
+import collections, json, sys, zenoh
 cfg = zenoh.Config()
 cfg.insert_json5("mode", '"client"')
 cfg.insert_json5("connect/endpoints", json.dumps([sys.argv[1]]))
 cfg.insert_json5("scouting/multicast/enabled", "false")
 z = zenoh.open(cfg)
+hands = collections.Counter()
 sub = z.declare_subscriber("chronos/*/status/5", lambda s: print(s.payload.to_string(), flush=True))
+sub2 = z.declare_subscriber("chronos/*/hand/5", lambda s: hands.update([str(s.key_expr).split("/")[1]]))
 sys.stdin.read()
+print(json.dumps({"hands": dict(hands)}), flush=True)
 z.close()
 """
 
@@ -112,9 +116,11 @@ def _run_pair(lab, tmp: Path, server_extra, b5_extra, intruder_extra):
         assert p.returncode == 0, out[name]
     for p in (b5, intruder):
         p.wait(timeout=20)
-    status = obs.communicate("", timeout=10)[0]
+    lines = [json.loads(line) for line in obs.communicate("", timeout=10)[0].splitlines() if line.strip()]
     recs = {k: read_recording(next((tmp / k).glob("*.mcap"))) for k in ("a", "b")}
-    return recs, [json.loads(line) for line in status.splitlines() if line.strip()], (sid_a, sid_b)
+    status = [m for m in lines if "status" in m]
+    hands_on_b = next(m["hands"] for m in lines if "hands" in m)
+    return recs, status, hands_on_b, (sid_a, sid_b)
 
 
 def _rejected(rec) -> list[str]:
@@ -128,7 +134,7 @@ def _hand_instances(rec) -> set[int]:
 def test_old_defaults_mix_two_sessions_through_a_scouting_peer(ns, tmp_path):
     """The report, reproduced: both sessions under chronos/default/, scouting on everywhere."""
     old = ["--session", "default", *SCOUT]
-    recs, status, _ = _run_pair(ns, tmp_path, old, old, lambda _sid: ["--session", "default"])
+    recs, status, _, _ = _run_pair(ns, tmp_path, old, old, lambda _sid: ["--session", "default"])
     intruder, rightful = _instance(9), _instance(1)
     # session A's participant 5 reached B's server, which rejected it as a duplicate ...
     assert "duplicate_participant" in _rejected(recs["b"]), _rejected(recs["b"])
@@ -141,15 +147,17 @@ def test_old_defaults_mix_two_sessions_through_a_scouting_peer(ns, tmp_path):
 
 
 def test_new_defaults_keep_two_sessions_apart(ns, tmp_path):
-    """Own ids as prefixes: the same scouting peer changes nothing for the other session."""
+    """Own ids as prefixes: the same scouting peer (the servers' routers answer its scouts, as
+    before) still reaches B's router, and changes nothing for session B."""
     seen = {}
 
     def intruder_extra(sid_a):
         seen["a"] = sid_a
         return ["--session", sid_a]   # its own session, as the experimenter would give it
 
-    recs, status, (sid_a, sid_b) = _run_pair(ns, tmp_path, [], [], intruder_extra)
+    recs, status, hands_on_b, (sid_a, sid_b) = _run_pair(ns, tmp_path, SCOUT, [], intruder_extra)
     assert sid_a != sid_b and seen["a"] == sid_a
+    assert hands_on_b.get(sid_a, 0) > 0 and hands_on_b.get(sid_b, 0) > 0   # the path is there
     assert _rejected(recs["a"]) == [] and _rejected(recs["b"]) == []
     assert all(s["status"] == "accepted" for s in status) and status, status
     assert _hand_instances(recs["b"]) == {_instance(1)}
