@@ -61,8 +61,11 @@ class ControlPlane:
     """Owns presence, admission, the broadcast session state, clock pings and the questionnaire."""
 
     def __init__(self, session_id: str, sink: SinkPump, now_ns: Callable[[], int], tick_hz: float,
-                 ping_interval_ns: int, roster: set[int] | None):
+                 ping_interval_ns: int, roster: set[int] | None,
+                 instance_of: Callable[[int], int | None] = lambda pid: None):
         self.session_id = session_id
+        #: the client instance whose hand samples are accepted for a pid (None: none yet)
+        self._instance_of = instance_of
         self.counts: Counter = Counter()
         self._sink, self._now_ns, self._roster = sink, now_ns, roster
         self._ping_ticks = max(1, int(round(ping_interval_ns / 1e9 * tick_hz)))
@@ -80,7 +83,10 @@ class ControlPlane:
         self._admission: dict[int, Admission] = {}
         self._state, self._trial_index = "waiting", None
         self._control = ControlEvent(state="waiting", server_time_ns=now_ns())
-        self._control_dirty = True
+        # nothing is broadcast on control until the session sets its first state (a placeholder
+        # would go out without the session's n_trials, message or expected count)
+        self._control_set = False
+        self._control_dirty = False
         self._last_control_ns = 0
         self._clock_stats: dict[int, ClockStats] = {}
         self._ping_seq = 0
@@ -168,14 +174,15 @@ class ControlPlane:
             raise ValueError(f"unknown state {state!r} (one of {', '.join(TRIAL_STATES)})")
         with self._lock:
             ev = ControlEvent(state=state, server_time_ns=now, trial_index=trial_index,
-                              n_trials=n_trials, trial_id=trial_id, condition=condition,
+                              n_trials=n_trials if n_trials is not None else self._control.n_trials,
+                              trial_id=trial_id, condition=condition,
                               starts_at_ns=starts_at_ns if starts_at_ns is not None else now,
                               ends_at_ns=until_ns, present=sorted(self._present),
                               expected=expected if expected is not None else self._control.expected,
                               message=message or None)
             starts = state == "trial" and (self._state != "trial" or trial_index != self._trial_index)
             self._state, self._trial_index, self._control = state, trial_index, ev
-            self._control_dirty = True
+            self._control_dirty = self._control_set = True
         self._sink.put(keys.TOPIC_CONTROL, ev, now)
         self._sink.put(TOPIC_STATE, StateChange(state=state, server_time_ns=now, trial_index=trial_index,
                                                      ends_at_ns=until_ns), now)
@@ -203,7 +210,7 @@ class ControlPlane:
         """Tick ``k``'s periodic traffic: the control event, admission re-sends and clock pings
         (spread over the ticks by participant id, so no tick carries all of them), prompts."""
         ping_ticks, adm_ticks = self._ping_ticks, self._admission_ticks
-        if self._control_dirty or now - self._last_control_ns >= RESEND_NS:
+        if self._control_set and (self._control_dirty or now - self._last_control_ns >= RESEND_NS):
             with self._lock:
                 ev = self._control.model_copy(update={"server_time_ns": now, "present": sorted(self._present)})
                 self._control_dirty = False
@@ -213,6 +220,7 @@ class ControlPlane:
             if pid % adm_ticks == k % adm_ticks:
                 adm = self._admission.get(pid)
                 if adm is not None:
+                    adm = self._admitted_instance(pid, adm, now)
                     self._z.put(keys.status(self.session_id, pid),
                                 encode(adm.model_copy(update={"server_time_ns": now})))
             if pid % ping_ticks == k % ping_ticks:
@@ -257,6 +265,19 @@ class ControlPlane:
             changes.left.append(pid)
             self._admission.pop(pid, None)
             log.info("participant %d left", pid)
+
+    def _admitted_instance(self, pid: int, adm: Admission, now: int) -> Admission:
+        """``adm`` with the admitted client's instance once its first hand sample has arrived
+        (recorded once, when it is learnt): a client tells an accepted that is about it."""
+        if adm.status not in ("accepted", "late_join") or adm.instance is not None:
+            return adm
+        inst = self._instance_of(pid)
+        if inst is None:
+            return adm
+        adm = adm.model_copy(update={"instance": inst, "server_time_ns": now})
+        self._admission[pid] = adm
+        self._sink.put(keys.TOPIC_ADMISSION, adm, now)
+        return adm
 
     def _admit(self, pid: int, now: int, trial_running: bool, trial_members: set[int]) -> None:
         roster = self._roster
@@ -365,7 +386,7 @@ class ControlPlane:
             else:
                 q.answered = a.choice
                 self._answers.append(Answer(pid, q.prompt.trial_index, a.choice, recv))
-        ack = AnswerAck(participant=pid, question_id=a.question_id, accepted=reason is None,
+        ack = AnswerAck(participant=pid, question_id=a.question_id, choice=a.choice, accepted=reason is None,
                         reason=reason, server_time_ns=recv)
         self._z.put(keys.ack(self.session_id, pid), encode(ack))
         self._sink.put(keys.TOPIC_ACK, ack, recv)

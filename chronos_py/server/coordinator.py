@@ -89,7 +89,7 @@ class Coordinator:
         self._sink = SinkPump(sink, self.window.is_held if self.window.enabled else None)
         gate = InputGate(roster=set(roster) if roster else None, rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
         self.control = ControlPlane(self.session_id, self._sink, self.clock.now_ns, self.tick_hz,
-                                    int(ping_interval_s * 1e9), gate.roster)
+                                    int(ping_interval_s * 1e9), gate.roster, instance_of=gate.instance_of)
         self.staging = IngestStaging(gate, self._sink, self.window, self.clock.now_ns, self.control.taken, hand_queue)
         self.table = ParticipantTable(estimator, self.dt, int(stale_after_s * 1e9))
         self.views = ViewWriter(self.window, self._sink if record_views and self._sink.enabled else None)

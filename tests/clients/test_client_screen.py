@@ -115,6 +115,12 @@ def test_model_rejections_and_late_join():
     assert m5.snapshot(0).admission is None  # about another instance
     m5.on_admission(Admission(participant=3, status="taken", instance=6, server_time_ns=OFF), 0, instance=6)
     assert m5.snapshot(0).screen == "rejected"
+    # an "accepted" naming another instance is about the other client with our number
+    m6 = ClientModel(3)
+    m6.on_admission(Admission(participant=3, status="accepted", instance=5, server_time_ns=OFF), 0, instance=6)
+    assert m6.snapshot(0).admission is None
+    m6.on_admission(Admission(participant=3, status="accepted", instance=6, server_time_ns=OFF), 0, instance=6)
+    assert m6.snapshot(0).admission == "accepted"
     m4 = ClientModel(2)
     m4.set_link(True)
     m4.on_admission(Admission(participant=2, status="late_join", server_time_ns=OFF), 0)

@@ -73,7 +73,7 @@ def main() -> int:
         adm = json.loads(sample.payload.to_bytes())
         with lock:   # a status whose instance is set and not ours is about another client
             if adm.get("instance") in (None, instance):
-                seen["admissions"].append(adm["status"])
+                seen["admissions"].append([adm["status"], adm.get("instance")])
 
     def on_prompt(sample):
         p = json.loads(sample.payload.to_bytes())

@@ -4,8 +4,9 @@
 participant 5 of ``chronos-server --protocol demo --synthetic 1-4`` on loopback. It is not told
 the session id (it finds it on the router), answers every questionnaire prompt, and the test
 reads the server's recording back: the session ran to its end with every trial, participant 5's
-samples were accepted (none refused), each of its answers was recorded and acknowledged with the
-choice echoed, and every control event it received had ``n_trials`` set.
+samples were accepted (none refused) and its admission named its instance, each of its answers
+was recorded and acknowledged with the choice echoed, and every control event it received had
+``n_trials`` set.
 """
 
 from __future__ import annotations
@@ -63,7 +64,10 @@ def test_plain_participant_plays_a_whole_demo_session(tmp_path):
     assert seen["session"] == sid and seen["ended"] and seen["bad"] == 0
     assert seen["states"][-1] == "end" and "trial" in seen["states"] and "questionnaire" in seen["states"]
     assert seen["n_trials"] == [6], seen["n_trials"]           # never null once the protocol is known
-    assert "accepted" in seen["admissions"] and "taken" not in seen["admissions"]
+    statuses = [st for st, _ in seen["admissions"]]
+    assert "accepted" in statuses and "taken" not in statuses
+    # accepted names the instance it admits once the first hand sample has arrived
+    assert ["accepted", seen["instance"]] in seen["admissions"], seen["admissions"][:5]
     assert seen["views_with_balls"] > 0 and seen["pings"] > 0
     assert seen["prompts"] and set(seen["acks"]) == set(seen["prompts"])
     for qid, ack in seen["acks"].items():

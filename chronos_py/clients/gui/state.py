@@ -165,6 +165,8 @@ class ClientModel:
                 if about is None and s.was_accepted:
                     return  # we hold the number; the newcomer is the one rejected
             if adm.status in ("accepted", "late_join"):
+                if about is not None and instance is not None and about != instance:
+                    return  # another client holding our number was admitted, not us
                 s.was_accepted = True
             if adm.status == "late_join" and (s.admission is None or s.admission.status != "late_join"):
                 cur = s.view.trial_index if s.view is not None else None
