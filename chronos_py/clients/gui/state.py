@@ -244,7 +244,7 @@ class ClientModel:
             adm = s.admission
             if adm is not None:
                 common.update(admission=adm.status, admission_message=adm.message)
-            if adm is not None and adm.status in ("unknown_participant", "taken"):
+            if adm is not None and adm.status in ("unknown_participant", "taken", "several_sessions"):
                 return Snapshot(screen="rejected", **common)
             if not s.ever_connected:
                 return Snapshot(screen="connecting", **common)
