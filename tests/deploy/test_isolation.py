@@ -79,6 +79,8 @@ def _server(lab, port: int, rec: Path, extra: list[str]) -> tuple[subprocess.Pop
         "--duration", str(TRIAL_S), "--countdown", "0.5", "--wait-timeout", "30", "--record", str(rec),
         *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=cli_env())
     line = p.stdout.readline()
+    while line and not line.startswith("LISTENING"):   # notes may come first
+        line = p.stdout.readline()
     assert line.startswith("LISTENING"), line + p.stderr.read()
     line = p.stdout.readline()
     assert line.startswith("SESSION "), line

@@ -74,6 +74,8 @@ def _server(lab, ns: str, rec, extra) -> tuple[subprocess.Popen, str]:
         "--no-multicast-scouting", *extra], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env=cli_env())
     line = p.stdout.readline()
+    while line and not line.startswith("LISTENING"):   # notes may come first
+        line = p.stdout.readline()
     assert line.startswith("LISTENING"), line + p.stderr.read()
     return p, p.stdout.readline().split()[1]
 

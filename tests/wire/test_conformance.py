@@ -46,8 +46,11 @@ def test_plain_participant_plays_a_whole_demo_session(tmp_path):
          "--synthetic", "1-4", "--synthetic-seed", "3", "--no-multicast-scouting"],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
-        assert server.stdout.readline().startswith("LISTENING")
-        sid = server.stdout.readline().split()[1]
+        line = server.stdout.readline()
+        while line and not line.startswith("LISTENING"):   # notes may come first
+            line = server.stdout.readline()
+        assert line.startswith("LISTENING"), line
+        sid = server.stdout.readline().split()[1]           # "SESSION <id>" follows
         # no chronos_py on the participant's path: it runs from the test folder with a clean env
         part = subprocess.run([sys.executable, str(PARTICIPANT), ep, "5"], capture_output=True, text=True,
                               timeout=300, cwd=HERE, env={"PATH": "/usr/bin:/bin"})
