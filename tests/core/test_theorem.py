@@ -16,7 +16,7 @@ def test_constants():
     assert f.max() == pytest.approx(theorem.NU, abs=1e-9)
 
 
-def test_issue_example():
+def test_readme_example_locks_stably():
     r = theorem.analyse(4.6, 3.4, 0.5)
     assert r.theta12 == pytest.approx(0.8831, abs=1e-4)
     assert r.locks and all(ev < 0 for ev in r.eigenvalues)
