@@ -1,13 +1,19 @@
-"""Benchmark: the paper's DQN training (500 episodes of 5 s) must run in <= 5 min on 2 CPU cores.
+"""Benchmark the default CA: one avatar step for a group of 5 (<= 50 us p99) and its training (<= 30 min).
 
-    .venv/bin/python benchmarks/bench_train.py            # full: the shipped ca_dqn_paper.yaml
-    .venv/bin/python benchmarks/bench_train.py --episodes 50
+    .venv/bin/python benchmarks/bench_train.py                      # step latency + full training
+    .venv/bin/python benchmarks/bench_train.py --iterations 10      # training extrapolated from 10
+    .venv/bin/python benchmarks/bench_train.py --skip-training      # step latency only
+    .venv/bin/python benchmarks/bench_train.py --paper --episodes 50  # the paper's DQN (<= 5 min)
 
-Measures, in the same run: (1) the baseline - the same number of episodes of the same
-environment driven by random actions (the simulation cost alone, no network), and (2) the full
-training of policies/ca_dqn_paper.yaml. Prints the absolute wall times, the ratio training /
-baseline, and the training time against the 300 s budget (extrapolated linearly when
-``--episodes`` < 500).
+Step latency: the default policy's controller (TorchScript, ``torch.set_num_threads(1)``) for one
+group of 5 humans in a ring with the avatar connected to all, 20 000 steps of 0.01 s on moving
+phases, each ``step`` call timed; the same-run baseline is the naive avatar stepped on the same
+phases. Prints p50 / p99 / max of both and the ratio.
+
+Training: ``train`` of the default's YAML with the same settings, ``--iterations`` of them (all by
+default), with its progress bar; prints the wall time, the extrapolation to the YAML's iteration
+count against the 30-minute budget, and the same-run baseline: the simulation alone (the
+iterations' episodes with random regimes, no network, no gradient steps).
 """
 
 from __future__ import annotations
@@ -22,14 +28,89 @@ from pathlib import Path
 
 import numpy as np
 
-from chronos_py.cli.train import load_config
-from chronos_py.policy.env import VecAvatarEnv
-from chronos_py.policy.trainer import train
-
 ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_YAML = ROOT / "policies" / "ca_dqn_lead.yaml"
+DEFAULT_POLICY = "ca_dqn_lead.pt"
+STEP_BUDGET_US = 50.0
+TRAIN_BUDGET_S = 1800.0
 
 
-def baseline(cfg, episodes: int) -> float:
+def _phases(steps: int, n: int = 5, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    w = np.r_[rng.uniform(3.8, 4.6, n), 4.2]
+    th = rng.uniform(-np.pi, np.pi, n + 1) + 0.01 * w * np.arange(steps)[:, None]
+    return np.angle(np.exp(1j * th))[:, None, :]  # (steps, 1, n + 1)
+
+
+def _time_steps(ctrl, phases: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    ctrl.reset(1)
+    out = np.empty(len(phases))
+    for k, th in enumerate(phases):
+        t = time.perf_counter_ns()
+        ctrl.step(th, observed, 0.01)
+        out[k] = time.perf_counter_ns() - t
+    return out[1000:] / 1e3  # us, after a warm-up
+
+
+def bench_step(policy: str, steps: int) -> None:
+    import torch
+
+    from chronos_py.core import graphs
+    from chronos_py.core.avatars import NaiveController
+    from chronos_py.core.kuramoto import coupling_matrix
+    from chronos_py.policy.runtime import load_policy
+
+    torch.set_num_threads(1)
+    pol = load_policy(policy)
+    ctrl = pol.make_controller()
+    if hasattr(ctrl, "bind_coupling"):
+        ctrl.bind_coupling(coupling_matrix(graphs.with_avatar(graphs.ring(5)), 0.25, "none"))
+    ph = _phases(steps)
+    obs = np.r_[np.ones(5, bool), False]
+    base = _time_steps(NaiveController(), ph, obs)
+    ca = _time_steps(ctrl, ph, obs)
+    for name, t in (("naive avatar (baseline)", base), (f"{pol.name} ({pol.kind})", ca)):
+        print(f"step, group of 5, {name}: p50 {np.percentile(t, 50):.1f} us, "
+              f"p99 {np.percentile(t, 99):.1f} us, max {t.max():.0f} us")
+    p99 = np.percentile(ca, 99)
+    print(f"ratio CA / naive: p50 {np.percentile(ca, 50) / np.percentile(base, 50):.2f}x, "
+          f"p99 {p99 / np.percentile(base, 99):.2f}x; CA p99 {p99:.1f} us against the "
+          f"{STEP_BUDGET_US:.0f} us budget ({'within' if p99 <= STEP_BUDGET_US else 'OVER'})")
+
+
+def bench_training(config: str, iterations: int | None) -> None:
+    from chronos_py.cli.train import load_config
+    from chronos_py.policy import lead_dqn_trainer as T
+
+    cfg = load_config(config)
+    full = cfg.iterations
+    run = replace(cfg, iterations=iterations or full, time_budget_s=float("inf"))
+    # baseline: the same episodes with random regimes, no network and no gradient steps
+    g_rng, n_rng, x_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(run.seed).spawn(3))
+    t0 = time.perf_counter()
+    for it in range(run.iterations):
+        g = T.sample_groups(run, int(run.n_humans[it % len(run.n_humans)]), g_rng)
+        T.run_episode(run, g, None, 1.0, x_rng, n_rng)
+    tb = time.perf_counter() - t0
+    print(f"baseline (simulation only, {run.iterations} iterations of {run.groups} groups x "
+          f"{run.episode_seconds:.0f} s, random regimes): {tb:.1f} s")
+    res = T.train(run)
+    tt = res.wall_seconds
+    est = tt * full / res.iterations
+    print(f"training ({res.iterations} iterations, {res.gradient_steps} gradient steps, "
+          f"{res.transitions} transitions): {tt:.1f} s; ratio training / baseline {tt / tb:.2f}x")
+    print(f"{full} iterations: {est:.0f} s = {est / TRAIN_BUDGET_S:.2f} of the 30-minute budget "
+          f"({'within' if est <= TRAIN_BUDGET_S else 'OVER'}; the YAML's time_budget_s "
+          f"{cfg.time_budget_s:.0f} s stops it regardless)")
+
+
+def bench_paper(episodes: int) -> None:
+    from chronos_py.cli.train import load_config
+    from chronos_py.policy.env import VecAvatarEnv
+    from chronos_py.policy.trainer import train
+
+    cfg = replace(load_config(ROOT / "policies" / "ca_dqn_paper.yaml"), eval_seconds=0.0,
+                  episodes=episodes)
     env = VecAvatarEnv(cfg.env, 1)
     rng = np.random.default_rng(0)
     t0 = time.perf_counter()
@@ -37,28 +118,30 @@ def baseline(cfg, episodes: int) -> float:
         env.reset(seed=ep)
         for _ in range(cfg.env.episode_steps):
             env.step(rng.integers(0, 11, size=1))
-    return time.perf_counter() - t0
+    tb = time.perf_counter() - t0
+    res = train(cfg)
+    full = res.wall_seconds * 500 / episodes
+    print(f"paper DQN: baseline {tb:.1f} s, training {res.wall_seconds:.1f} s "
+          f"({res.wall_seconds / tb:.2f}x); 500 episodes {full:.0f} s of the 300 s budget")
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", default=str(ROOT / "policies" / "ca_dqn_paper.yaml"))
-    ap.add_argument("--episodes", type=int, default=500)
+    ap.add_argument("--policy", default=DEFAULT_POLICY, help="policy whose step is timed")
+    ap.add_argument("--config", default=str(DEFAULT_YAML), help="training YAML (algorithm dqn_lead)")
+    ap.add_argument("--iterations", type=int, default=None, help="train this many (default: all)")
+    ap.add_argument("--steps", type=int, default=20000, help="timed avatar steps")
+    ap.add_argument("--skip-training", action="store_true")
+    ap.add_argument("--paper", action="store_true", help="also the paper's DQN training")
+    ap.add_argument("--episodes", type=int, default=500, help="with --paper: its episodes")
     args = ap.parse_args()
-    cfg = replace(load_config(args.config), eval_seconds=0.0)
-    cfg = replace(cfg, episodes=args.episodes)
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"load avg {os.getloadavg()[0]:.2f}; python {sys.version.split()[0]}")
-    tb = baseline(cfg, args.episodes)
-    print(f"baseline (env only, random actions, {args.episodes} episodes): {tb:.1f} s")
-    res = train(cfg)
-    tt = res.wall_seconds
-    full = tt * 500 / args.episodes
-    print(f"training ({args.episodes} episodes, {res.gradient_steps} gradient steps, "
-          f"{res.transitions} transitions): {tt:.1f} s")
-    print(f"ratio training / baseline: {tt / tb:.2f}x")
-    print(f"500 episodes: {full:.1f} s = {full / 300:.2f} of the 5-minute budget "
-          f"({'within' if full <= 300 else 'OVER'} budget)")
+    bench_step(args.policy, args.steps)
+    if not args.skip_training:
+        bench_training(args.config, args.iterations)
+    if args.paper:
+        bench_paper(args.episodes)
     return 0
 
 

@@ -37,6 +37,17 @@ def load_config(path: str | Path, **overrides):
         raise ValueError(f"{p}: not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
         raise ValueError(f"{p}: the config must be a mapping of TrainConfig fields")
+    if raw.get("algorithm") == "dqn_lead":
+        from chronos_py.policy.lead_dqn_trainer import config_from_dict
+
+        if overrides.get("seed") is not None:
+            raw["seed"] = overrides["seed"]
+        if overrides.get("episodes") is not None:
+            raw["iterations"] = overrides["episodes"]
+        try:
+            return config_from_dict(raw)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{p}: {exc}") from None
     if raw.get("algorithm") == "plan":
         from chronos_py.policy.plan_trainer import PlanTrainConfig
 
@@ -72,6 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--eval-seconds", type=float, default=None,
                     help="literature-group evaluation length for the metadata (0 = skip)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--curves", default=None,
+                    help="dqn_lead: write the per-iteration training curve to this CSV (kept out of "
+                         "policies/, which the wheel ships)")
     return ap
 
 
@@ -92,6 +106,10 @@ def main(argv: list[str] | None = None) -> int:
 
     from chronos_py.policy.plan_trainer import PlanTrainConfig
 
+    from chronos_py.policy.lead_dqn_trainer import LeadDQNConfig
+
+    if isinstance(cfg, LeadDQNConfig):
+        return _train_dqn_lead(cfg, out, progress=not args.no_progress, curves=args.curves)
     if isinstance(cfg, PlanTrainConfig):
         _train_plan(cfg, out)
     elif isinstance(cfg, LeadTrainConfig):
@@ -120,6 +138,22 @@ def main(argv: list[str] | None = None) -> int:
                                       seed=cfg.seed)
         update_metadata(out, evaluation=report["summary"])
         print(json.dumps(report["summary"], indent=2))
+    return 0
+
+
+def _train_dqn_lead(cfg, out: Path, progress: bool, curves: str | None) -> int:
+    """Dueling double DQN of the lead-choosing CA (kind ``ca_dqn_lead_v1``); writes the .pt and the
+    .json, the curve only where ``--curves`` says."""
+    from chronos_py.policy.lead_dqn_trainer import export, train
+    from chronos_py.studies.common import write_csv
+
+    res = train(cfg, progress=progress)
+    export(res, cfg, out)
+    if curves:
+        Path(curves).parent.mkdir(parents=True, exist_ok=True)
+        write_csv(Path(curves), res.curve)
+    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({res.iterations} iterations, "
+          f"{res.gradient_steps} gradient steps, {res.transitions} transitions)", file=sys.stderr)
     return 0
 
 

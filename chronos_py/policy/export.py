@@ -18,7 +18,8 @@ import torch
 
 from chronos_py.core.avatars import ACTIONS
 
-from .kinds import GATED_KINDS, INPUT_CONTRACTS, KIND_PAPER, KIND_PLAN, LAW_KINDS, LEAD_KINDS
+from .kinds import (GATED_KINDS, INPUT_CONTRACTS, KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN, LAW_KINDS,
+                    LEAD_KINDS)
 
 METADATA_VERSION = 1
 
@@ -81,7 +82,8 @@ def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[flo
                    normalization: str, training_config: dict, seed: int, name: str,
                    input_contract: dict | None = None, evaluation: dict | None = None,
                    training_summary: dict | None = None, commit: str | None = None,
-                   lead_params: dict | None = None, plan_params: dict | None = None) -> dict:
+                   lead_params: dict | None = None, plan_params: dict | None = None,
+                   lead_dqn_params: dict | None = None) -> dict:
     contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
     contract.update(input_contract or {})
     if kind in LEAD_KINDS:
@@ -93,6 +95,12 @@ def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[flo
         if plan_params is None:
             raise ValueError(f"a {kind} policy needs plan_params")
         specific = {"plan_params": plan_params}
+    elif kind == KIND_DQN_LEAD:
+        from .lead_dqn import LEADS
+
+        if lead_dqn_params is None:
+            raise ValueError(f"a {kind} policy needs lead_dqn_params")
+        specific = {"regimes": ["naive"] + [float(d) for d in LEADS], "lead_dqn_params": lead_dqn_params}
     else:
         specific = {"actions": [float(a) for a in ACTIONS]}
     return {

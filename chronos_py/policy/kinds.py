@@ -51,7 +51,8 @@ KIND_HISTORY = "ca_dqn_hist_v1"
 KIND_LEAD = "ca_lead_v1"
 KIND_LEAD_SYNC = "ca_lead_sync_v1"
 KIND_PLAN = "ca_plan_v1"
-KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN)
+KIND_DQN_LEAD = "ca_dqn_lead_v1"
+KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN, KIND_DQN_LEAD)
 #: the kinds whose module is a tracking law driven by chronos_py.core.lead (metadata lead_params)
 LEAD_KINDS: tuple[str, ...] = (KIND_LEAD, KIND_LEAD_SYNC)
 DQN_KINDS: tuple[str, ...] = (KIND_PAPER, KIND_HISTORY)
@@ -60,7 +61,14 @@ LAW_KINDS: tuple[str, ...] = LEAD_KINDS + (KIND_PLAN,)
 #: the law kinds whose module takes the gate g as a fifth input
 GATED_KINDS: tuple[str, ...] = (KIND_LEAD_SYNC, KIND_PLAN)
 
+def _dqn_lead():
+    from . import lead_dqn
+
+    return lead_dqn
+
+
 INPUT_CONTRACTS: dict[str, str] = {
+    KIND_DQN_LEAD: _dqn_lead().INPUT_CONTRACT,
     KIND_PAPER: "float32 (B, 3) = [arg q_a (rad), 1 - |q_a|, omega_a (rad/s)], raw; "
                 "q_a = mean_j exp(i(theta_a - theta_j)) over the avatar's observed humans; "
                 "output (B, 11) Q-values for actions in order",
@@ -83,6 +91,8 @@ def output_dim(kind: str) -> int:
         return 11
     if kind in LAW_KINDS:
         return 1
+    if kind == KIND_DQN_LEAD:
+        return _dqn_lead().N_ACTIONS
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
 
@@ -96,6 +106,8 @@ def input_dim(kind: str, contract: dict | None = None) -> int:
         return 4
     if kind in GATED_KINDS:
         return 5
+    if kind == KIND_DQN_LEAD:
+        return _dqn_lead().N_FEATURES
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")
 
 
@@ -166,10 +178,14 @@ class HistoryCAController:
 def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
                     bounds: tuple[float, float], contract: dict | None = None,
                     initial_omega: float = 0.0, lead_params: dict | None = None,
-                    plan_params: dict | None = None):
+                    plan_params: dict | None = None, lead_dqn_params: dict | None = None):
     """The avatar controller for a policy of ``kind`` (core controller protocol).
 
     ``q_function`` is the module as a numpy callable (B, input_dim) -> (B, output_dim)."""
+    if kind == KIND_DQN_LEAD:
+        m = _dqn_lead()
+        return m.LeadDQNController(m.LeadDQNParams.from_dict(lead_dqn_params or {}), q_function,
+                                   bounds=bounds, initial_omega=initial_omega)
     if kind == KIND_PLAN:
         from chronos_py.core.planner import PlanningController, PlanParams
 

@@ -23,8 +23,8 @@ from chronos_py.core.avatars import ACTIONS
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
-from .kinds import (DQN_KINDS, GATED_KINDS, KIND_LEAD_SYNC, KIND_PLAN, KINDS, LAW_KINDS, LEAD_KINDS,
-                    input_dim, make_controller, output_dim)
+from .kinds import (DQN_KINDS, GATED_KINDS, KIND_DQN_LEAD, KIND_LEAD_SYNC, KIND_PLAN, KINDS, LAW_KINDS,
+                    LEAD_KINDS, input_dim, make_controller, output_dim)
 
 REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bounds",
                                     "coupling_normalization", "training_config", "seed",
@@ -32,7 +32,8 @@ REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bound
 # per kind, on top of REQUIRED_FIELDS
 KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hist_v1": ("actions",),
                                            **{k: ("lead_params",) for k in LEAD_KINDS},
-                                           KIND_PLAN: ("plan_params",)}
+                                           KIND_PLAN: ("plan_params",),
+                                           KIND_DQN_LEAD: ("lead_dqn_params", "regimes")}
 
 
 class PolicyError(ValueError):
@@ -74,6 +75,16 @@ def validate_metadata(meta: object, where: Path) -> dict:
             PlanParams.from_dict(meta["plan_params"])
         except (TypeError, ValueError, AttributeError) as exc:
             _fail(where, f"plan_params invalid: {exc}")
+    if kind == KIND_DQN_LEAD:
+        from .lead_dqn import LEADS, LeadDQNParams
+
+        try:
+            LeadDQNParams.from_dict(meta["lead_dqn_params"])
+        except (TypeError, ValueError, AttributeError) as exc:
+            _fail(where, f"lead_dqn_params invalid: {exc}")
+        want = ["naive"] + [float(d) for d in LEADS]
+        if meta["regimes"] != want:
+            _fail(where, f"regimes must be {want} (the module's outputs, in order), got {meta['regimes']!r}")
     contract = meta["input_contract"]
     if not isinstance(contract, dict):
         _fail(where, "input_contract must be an object")
@@ -84,7 +95,7 @@ def validate_metadata(meta: object, where: Path) -> dict:
     if dim <= 0:
         _fail(where, f"input_contract gives input dimension {dim} for kind {kind!r}")
     acts = meta.get("actions", [float(a) for a in ACTIONS])
-    if (not isinstance(acts, list) or len(acts) != len(ACTIONS)
+    if kind != KIND_DQN_LEAD and (not isinstance(acts, list) or len(acts) != len(ACTIONS)
             or not np.allclose(np.asarray(acts, float), ACTIONS, atol=1e-9)):
         _fail(where, f"actions must be {[float(a) for a in ACTIONS]} in that order, got {acts!r}")
     dt = meta["dt"]
@@ -165,7 +176,8 @@ class Policy:
         return make_controller(self.kind, self.q_values, self.actions, self.omega_bounds,
                                self.metadata["input_contract"], initial_omega,
                                lead_params=self.metadata.get("lead_params"),
-                               plan_params=self.metadata.get("plan_params"))
+                               plan_params=self.metadata.get("plan_params"),
+                               lead_dqn_params=self.metadata.get("lead_dqn_params"))
 
 
 def load_policy(path: str | Path, threads: int | None = 1) -> Policy:

@@ -109,9 +109,13 @@ def reference_controller_factory(path: str | Path):
 
 def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float = 0.3,
                     reps: int = 5, seed: int = 0, sweep=None, delay_s: float = 0.0,
-                    groups=LITERATURE_GROUPS, dt: float = DT) -> dict:
+                    groups=LITERATURE_GROUPS, dt: float = DT, random_phases: bool = False) -> dict:
     """Simulate every group: no avatar, each avatar in ``avatars`` {label: factory}, the naive
-    avatar and a fixed-frequency sweep. Returns {group key: {condition: {r_net, r_tot, ...}}}."""
+    avatar and a fixed-frequency sweep. Returns {group key: {condition: {r_net, r_tot, ...}}}.
+
+    ``random_phases``: every oscillator (the avatar too) starts at a phase drawn uniformly,
+    repetition r with the same draw in every condition (trials from random phases); else all
+    start at pi/2."""
     n_steps = int(round(seconds / dt))
     out: dict = {}
     for gi, g in enumerate(groups):
@@ -123,8 +127,12 @@ def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float 
         K = coupling_matrix(graphs.with_avatar(A), g.edge_gain, "none")
         delay_steps = np.full(n, int(round(delay_s / dt))) if delay_s > 0 else None
         ss = np.random.SeedSequence([seed, gi])
+        if random_phases:
+            th0 = np.random.default_rng([seed, gi, 7]).uniform(-np.pi, np.pi, (reps, n + 1))
+        else:
+            th0 = np.full((reps, n + 1), np.pi / 2)
         # no avatar
-        res0 = simulate_group(K0, np.full((reps, n), np.pi / 2),
+        res0 = simulate_group(K0, th0[:, :n],
                               _SharedNoise(g.omega, jitter_std, reps, 1, np.random.default_rng(ss)),
                               n_steps, dt, delay_steps=delay_steps)
         labels = list(avatars) + ["naive"]
@@ -132,7 +140,7 @@ def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float 
         parts.append((_RowsFixed(np.repeat(sw, reps)), reps * len(sw)))
         rows = reps * (len(labels) + len(sw))
         ctrl = MultiController(parts)
-        res = simulate_group(K, np.full((rows, n + 1), np.pi / 2),
+        res = simulate_group(K, np.tile(th0, (rows // reps, 1)),
                              _SharedNoise(g.omega, jitter_std, reps, len(labels) + len(sw),
                                           np.random.default_rng(ss)),
                              n_steps, dt, controller=ctrl, delay_steps=delay_steps)
@@ -182,7 +190,7 @@ def summarize(groups_result: dict, label: str = "policy") -> dict:
 
 def evaluate_policy_file(path, *, seconds: float = 300.0, jitter_std: float = 0.3, reps: int = 5,
                          seed: int = 0, delay_s: float = 0.0, reference_json=None,
-                         sweep=None) -> dict:
+                         sweep=None, random_phases: bool = False) -> dict:
     """Load a policy file and evaluate it (plus the reference weights when given)."""
     from chronos_py.policy.runtime import load_policy
 
@@ -191,9 +199,10 @@ def evaluate_policy_file(path, *, seconds: float = 300.0, jitter_std: float = 0.
     if reference_json:
         avatars["reference"] = reference_controller_factory(reference_json)
     res = evaluate_groups(avatars, seconds=seconds, jitter_std=jitter_std, reps=reps, seed=seed,
-                          delay_s=delay_s, sweep=sweep)
+                          delay_s=delay_s, sweep=sweep, random_phases=random_phases)
     settings = {"seconds": seconds, "dt": DT, "jitter_std": jitter_std, "repetitions": reps,
-                "seed": seed, "delay_s": delay_s, "theta0": "pi/2", "omega_a0": 0.0,
+                "seed": seed, "delay_s": delay_s,
+                "theta0": "uniform, per repetition" if random_phases else "pi/2", "omega_a0": 0.0,
                 "graph": "ring", "avatar": "connected to all, bidirectional, per-edge group gain",
                 "naive_memory": "1 - 30 dt", "fixed_sweep": "min(omega)-0.5 .. max(omega)+0.5 step 0.1 rad/s"}
     summary = {"settings": settings, "groups": summarize(res)}
@@ -225,6 +234,9 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--delay", type=float, default=0.0,
                    help="humans' reaction delay tau (s): they see the others and the avatar late")
+    p.add_argument("--random-phases", action="store_true",
+                   help="every oscillator starts at a uniform random phase (the same draw per "
+                        "repetition in every condition); default: all at pi/2")
     p.add_argument("--reference-json", default=os.environ.get(REFERENCE_ENV),
                    help=f"authors'-format weights JSON to add as a yardstick (env {REFERENCE_ENV})")
     p.add_argument("--update-metadata", action="store_true",
@@ -239,7 +251,8 @@ def run(args) -> int:
         raise ValueError("--jitter-std and --delay must be >= 0, --reps >= 1")
     report = evaluate_policy_file(args.policy, seconds=args.seconds, jitter_std=args.jitter_std,
                                   reps=args.reps, seed=args.seed, delay_s=args.delay,
-                                  reference_json=args.reference_json)
+                                  reference_json=args.reference_json,
+                                  random_phases=args.random_phases)
     if args.update_metadata:
         from chronos_py.policy.export import update_metadata
         from chronos_py.policy.runtime import load_policy
