@@ -18,8 +18,8 @@
 algorithm: dqn_lead
 name: ca_dqn_lead
 seed: 7
-iterations: 160
-time_budget_s: 1500.0
+iterations: 87
+eps_decay_iterations: 64
+time_budget_s: 1800.0
 groups: 64
 episode_seconds: 60.0
-eps_fraction: 0.4

@@ -8,7 +8,7 @@ one outlier, per-step jitter, a reaction delay per group - none in a fraction of
 little per human, random or common initial phases) for ``episode_seconds``; each group runs twice
 in the same batch with the same noise: once with the CA (epsilon-greedy on the online network),
 once with the naive avatar. The reward of a decision is the humans' <r_net> over its interval
-minus the naive twin's (times ``reward_scale``): the twin does not depend on the action, so the
+minus the naive twin's, less ``lead_cost`` for a decision spent leading (times ``reward_scale``): the twin does not depend on the action, so the
 greedy policy is unchanged while the group-to-group variance leaves the targets. Then
 ``grad_steps_per_iteration`` steps of double DQN (dueling head, Huber loss, target network copied
 every ``target_update`` steps) on a replay of past transitions. Seeded: numpy Generators spawned
@@ -68,7 +68,10 @@ class LeadDQNConfig:
     eps_start: float = 1.0
     eps_end: float = 0.05
     eps_fraction: float = 0.5               # of the iterations
+    eps_decay_iterations: int | None = None  # the decay's length in iterations (overrides eps_fraction)
     reward_scale: float = 10.0
+    lead_cost: float = 0.0                  # <r_net> charged per decision spent leading: the naive
+    #                                         avatar unless a lead measurably pays
     store_every: int = 10                   # steps between reward samples
     params: dict = field(default_factory=dict)  # LeadDQNParams fields
 
@@ -258,14 +261,17 @@ def train(cfg: LeadDQNConfig, progress: bool = True) -> TrainResult:
     for it in range(cfg.iterations):
         if time.perf_counter() - t0 > cfg.time_budget_s:
             break
-        frac = min(it / max(cfg.eps_fraction * cfg.iterations, 1), 1.0)
+        decay = (cfg.eps_decay_iterations if cfg.eps_decay_iterations is not None
+                 else cfg.eps_fraction * cfg.iterations)
+        frac = min(it / max(decay, 1), 1.0)
         eps = cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
         n = int(cfg.n_humans[it % len(cfg.n_humans)])
         g = sample_groups(cfg, n, g_rng)
         f, a, rew, r_ca, r_nv = run_episode(cfg, g, q, eps, x_rng, n_rng)
         D = len(a)
         for d in range(D - 1):
-            replay.add(f[d], a[d], rew[d] * cfg.reward_scale, f[d + 1])
+            r = rew[d] - cfg.lead_cost * (a[d] > 0)
+            replay.add(f[d], a[d], r * cfg.reward_scale, f[d + 1])
         transitions += (D - 1) * len(a[0])
         losses = []
         if replay.n >= cfg.learning_starts:

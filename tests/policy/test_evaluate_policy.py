@@ -52,3 +52,19 @@ def test_cli_json_and_update_metadata(tmp_path, capsys):
     assert load_policy(path).metadata["evaluation"]["groups"]["calabrese"]["r_net"] == \
         round(rep["groups"]["calabrese"]["policy"]["r_net"], 4)
     assert sim_main(["evaluate-policy", str(path), "--seconds", "-1"]) == 2
+
+
+def test_random_phases_start_every_condition_from_the_same_draw(tmp_path, capsys):
+    path, _ = _policy(tmp_path)
+    rc = sim_main(["evaluate-policy", str(path), "--json", "--seconds", "0.02", "--reps", "3",
+                   "--random-phases", "--jitter-std", "0.0"])
+    assert rc == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["settings"]["theta0"] == "uniform, per repetition"
+    g = rep["groups"]["alderisio_g1"]
+    # from pi/2 every start is synchronized (r = 1); from random phases it is not
+    assert g["none"]["r_net"] < 0.9
+    # two steps barely move anyone: the policy's and the naive avatar's humans start from the same draw
+    assert abs(g["policy"]["r_net"] - g["naive"]["r_net"]) < 0.02
+    same = evaluate_policy_file(path, seconds=0.02, reps=3, jitter_std=0.0, random_phases=True)
+    assert same["groups"]["alderisio_g1"]["none"]["r_net"] == g["none"]["r_net"]  # seeded

@@ -194,3 +194,16 @@ def test_one_group_carries_over_on_the_plain_float_path(tmp_path):
     nxt = pol.make_controller()
     nxt.continue_from(first)
     assert nxt.lag_s[0] == first.lag_s[0] > 0 and nxt.action[0] == 4
+
+
+def test_shipped_ca_dqn_lead_matches_its_config_and_runs():
+    from chronos_py import resources
+    from chronos_py.cli.train import load_config
+
+    pol = load_policy("ca_dqn_lead.pt")
+    cfg = load_config(resources.find("policies", "ca_dqn_lead.yaml"))
+    assert pol.kind == "ca_dqn_lead_v1" and pol.metadata["seed"] == cfg.seed
+    assert pol.metadata["training_config"] == cfg.to_dict()
+    assert set(pol.metadata["evaluation"]["groups"]) == {"alderisio_g1", "alderisio_g2", "calabrese"}
+    res = _run(pol.make_controller(), steps=300)
+    assert np.all(np.isfinite(res.omega_a))
