@@ -14,7 +14,7 @@ The Q function is any callable (B, 3) float32 -> (B, 11): a TorchScript policy, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -23,6 +23,35 @@ from .angles import wrap
 ACTIONS: np.ndarray = np.round(np.linspace(-0.5, 0.5, 11), 10)
 OMEGA_BOUNDS: tuple[float, float] = (-15.0, 15.0)
 QFunction = Callable[[np.ndarray], np.ndarray]
+
+#: optional capabilities a controller declares in its ``capabilities`` (never probed by name):
+#: ``bind_coupling(K)`` - it needs the coupling matrix (graph and its own gains) before stepping;
+#: ``continue_from(previous)`` - the same people's next trial may start from a previous
+#: controller's estimates
+BIND_COUPLING = "bind_coupling"
+CONTINUE_FROM = "continue_from"
+CAPABILITIES: frozenset[str] = frozenset({BIND_COUPLING, CONTINUE_FROM})
+
+
+@runtime_checkable
+class AvatarController(Protocol):
+    """What every avatar controller is: ``reset(batch)``, ``step(theta (B, n), observed, dt) ->
+    omega_a (B,)`` (rad/s), its current ``omega_a`` and the optional ``capabilities`` it declares
+    (a subset of :data:`CAPABILITIES`; each names a method the controller then has)."""
+
+    capabilities: frozenset[str]
+    omega_a: np.ndarray
+
+    def reset(self, batch: int) -> None: ...
+
+    def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray: ...
+
+
+def has_capability(controller, name: str) -> bool:
+    """Whether ``controller`` declares capability ``name`` (see :data:`CAPABILITIES`)."""
+    if name not in CAPABILITIES:
+        raise ValueError(f"unknown controller capability {name!r} (known: {', '.join(sorted(CAPABILITIES))})")
+    return name in getattr(controller, "capabilities", frozenset())
 
 
 def ca_observation(theta_avatar: np.ndarray, theta_others: np.ndarray, observed: np.ndarray,
@@ -55,6 +84,8 @@ def greedy_actions(q_values: np.ndarray) -> np.ndarray:
 class FixedFrequencyController:
     """An avatar at a constant frequency ``omega`` (rad/s)."""
 
+    capabilities: ClassVar[frozenset[str]] = frozenset()
+
     omega: float
     omega_a: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
@@ -72,6 +103,8 @@ class NaiveController:
     ``memory`` is a; when None it is ``max(0, 1 - pole_rate * dt)`` (0.25 at the original's
     25 ms step with pole_rate = 30 /s). The velocity is a finite difference of the observed phases.
     """
+
+    capabilities: ClassVar[frozenset[str]] = frozenset()
 
     memory: float | None = None
     pole_rate: float = 30.0
@@ -109,6 +142,8 @@ class NaiveController:
 @dataclass
 class CAController:
     """The cognitive architecture: greedy actions of a Q function on xi."""
+
+    capabilities: ClassVar[frozenset[str]] = frozenset()
 
     q_function: QFunction
     actions: np.ndarray = field(default_factory=lambda: ACTIONS.copy())

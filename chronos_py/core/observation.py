@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .angles import wrap
+from .avatars import BIND_COUPLING, has_capability
 from .phase_estimation import PhaseEstimatorParams, estimator_step, init_state, phase_to_position
 
 TICK_S = 0.025  # the server's tick (40 Hz)
@@ -64,9 +65,15 @@ class EstimatedObservation:
         self.params = params
         self.omega_a = np.zeros(1)
 
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """The wrapped controller's need of the coupling matrix (forwarded); no carry-over: the
+        estimates restart with the wrapper."""
+        return frozenset({BIND_COUPLING}) & getattr(self.inner, "capabilities", frozenset())
+
     def bind_coupling(self, K: np.ndarray) -> None:
-        """Forwarded to the wrapped controller if it takes the coupling matrix (core.planner)."""
-        if hasattr(self.inner, "bind_coupling"):
+        """Forwarded to the wrapped controller, which declares that it takes the coupling matrix."""
+        if has_capability(self.inner, BIND_COUPLING):
             self.inner.bind_coupling(K)
 
     def reset(self, batch: int) -> None:

@@ -275,6 +275,8 @@ class PlanningController:
     number of plans completed. ``model``: the last :class:`FittedModel`.
     """
 
+    capabilities: frozenset[str] = frozenset({"bind_coupling", "continue_from"})
+
     def __init__(self, params: PlanParams = PlanParams(), bounds: tuple[float, float] = OMEGA_BOUNDS,
                  initial_omega: float = 0.0, law=None, coupling: np.ndarray | None = None):
         self.params = params.validate()

@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from .angles import wrap
+from .avatars import BIND_COUPLING, has_capability
 from .kuramoto import TRIG_DTYPE, coupling_term, delayed_coupling_term, rewrap
 from .order import order_parameter
 
@@ -64,9 +65,8 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
     mask_h[:n_h] = True
     if has_avatar:
         controller.reset(B)
-        bind = getattr(controller, "bind_coupling", None)
-        if bind is not None:  # a model-based avatar (core.planner) is told the graph and its gains
-            bind(K)
+        if has_capability(controller, BIND_COUPLING):  # told the graph and its gains
+            controller.bind_coupling(K)
         if avatar_observes is None:
             # (n,) for shared gains, (B, n) for one gain matrix per group; an avatar coupled to
             # nobody (a pacemaker) observes every human.

@@ -40,6 +40,7 @@ the metadata field ``plan_params`` (:class:`chronos_py.core.planner.PlanParams`)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -141,6 +142,8 @@ class HistoryFeatures:
 @dataclass
 class HistoryCAController:
     """A CA on the ca_dqn_hist_v1 contract; same protocol as :class:`CAController`."""
+
+    capabilities: ClassVar[frozenset[str]] = frozenset()
 
     q_function: QFunction
     history_length: int

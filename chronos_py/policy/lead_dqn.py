@@ -157,6 +157,8 @@ class LeadDQNController:
                           for k in self._STATE}}
         self.reset(len(previous.action))
 
+    capabilities: frozenset[str] = frozenset({"bind_coupling", "continue_from"})
+
     _STATE = ("_action", "_r_fast", "_r_slow", "_vel", "_watched")
 
     # ---- protocol ----------------------------------------------------------------------------

@@ -29,7 +29,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from chronos_py.core.angles import wrap
-from chronos_py.core.avatars import ACTIONS, FixedFrequencyController, NaiveController
+from chronos_py.core.avatars import (ACTIONS, BIND_COUPLING, CONTINUE_FROM, FixedFrequencyController,
+                                     NaiveController, has_capability)
 from chronos_py.core.observation import extrapolate, tick_velocity
 from chronos_py.core.phase_estimation import averaged_amplitudes, phase_to_position
 from chronos_py.wire.messages import X_LIMIT
@@ -238,7 +239,7 @@ class PolicyCache:
         the last controller of the same policy."""
         pol = self.load(policy)
         ctrl = pol.make_controller(initial_omega=initial_omega)
-        if hasattr(ctrl, "continue_from"):
+        if has_capability(ctrl, CONTINUE_FROM):
             prev = self.lead_memory.get(policy)
             if prev is not None:
                 ctrl.continue_from(prev)
@@ -271,7 +272,7 @@ def make_avatar(spec: TrialSpec, routing: Routing, tick_dt: float, integration: 
         policy_name = str(getattr(pol, "path", av.policy))
     host = AvatarHost(av, tick_dt, len(spec.participants), controller=ctrl, policy_dt=policy_dt,
                       integration=integration)
-    if ctrl is not None and hasattr(ctrl, "bind_coupling"):
+    if ctrl is not None and has_capability(ctrl, BIND_COUPLING):
         # a model-based avatar is told the graph and its own gains (it fits the rest)
         observes = set(routing.avatar_observes)
         ctrl.bind_coupling(host.coupling_matrix(spec.matrix(), [p in observes for p in spec.participants]))

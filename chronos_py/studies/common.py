@@ -27,7 +27,8 @@ from typing import Callable, Sequence
 import numpy as np
 
 from chronos_py import resources
-from chronos_py.core.avatars import CAController, NaiveController, mlp_q_function
+from chronos_py.core.avatars import (BIND_COUPLING, CAController, NaiveController, has_capability,
+                                     mlp_q_function)
 
 DT = 0.01  # s, the paper's step
 DEFAULT_POLICY = "ca_dqn_paper.pt"
@@ -79,11 +80,17 @@ class MultiController:
             c.reset(n)
             self.omega_a[sl] = c.omega_a
 
+    @property
+    def capabilities(self) -> frozenset[str]:
+        """``bind_coupling`` when any part declares it (forwarded to those parts)."""
+        need = any(has_capability(c, BIND_COUPLING) for c, _ in self.parts)
+        return frozenset({BIND_COUPLING}) if need else frozenset()
+
     def bind_coupling(self, K: np.ndarray) -> None:
         """Pass the coupling matrix ((n, n), or (B, n, n) sliced by rows) to parts that take it."""
         K = np.asarray(K)
         for (c, _), sl in zip(self.parts, self.slices):
-            if hasattr(c, "bind_coupling"):
+            if has_capability(c, BIND_COUPLING):
                 c.bind_coupling(K[sl] if K.ndim == 3 else K)
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:

@@ -123,10 +123,10 @@ def test_module_of_the_wrong_width_is_refused(tmp_path):
         load_policy(path)
 
 
-def test_corrupt_file_says_it_is_not_torchscript(tmp_path):
+def test_corrupt_file_says_it_is_corrupt(tmp_path):
     path = _save(tmp_path, name="corrupt")
     path.write_bytes(b"not a zip file at all")
-    with pytest.raises(PolicyError, match="not a loadable TorchScript file"):
+    with pytest.raises(PolicyError, match="corrupt"):
         load_policy(path)
 
 
