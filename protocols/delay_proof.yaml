@@ -22,7 +22,7 @@ graphs:
   ring: {kind: ring}
 
 policies:
-  ca: {file: ca_dqn.pt}
+  ca: {file: ca_dqn_lead.pt}
 
 avatars:
   ca: {kind: ca, policy: ca, coupling: 1.25, coupling_normalization: group_size}

@@ -23,7 +23,7 @@ graphs:
   none: {kind: solo}
 
 policies:
-  ca: {file: ca_dqn.pt}
+  ca: {file: ca_dqn_lead.pt}
 
 avatars:
   ca: {kind: ca, policy: ca, coupling: 1.25, coupling_normalization: degree}

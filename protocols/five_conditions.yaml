@@ -27,7 +27,7 @@ graphs:
   none: {kind: solo}
 
 policies:
-  ca: {file: ca_plan_obs.pt}  # bundled policies/ca_plan_obs.pt (or a path relative to this file); docs/policies.md
+  ca: {file: ca_dqn_lead.pt}  # bundled policies/ca_dqn_lead.pt, the default CA (or a path relative to this file); docs/policies.md
 
 avatars:
   ca:

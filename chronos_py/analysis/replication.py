@@ -30,6 +30,7 @@ import numpy as np
 from chronos_py.core.avatars import FixedFrequencyController, NaiveController
 from chronos_py.core.kuramoto import GaussianFrequencies, coupling_matrix
 from chronos_py.core.simulation import simulate_group
+from chronos_py.policy import DEFAULT_CA_POLICY
 
 from .metrics import DEFAULT_WINDOW_S, order_metrics, paper_metric
 from .session import TrialData
@@ -74,7 +75,7 @@ def _load_policy(name: str):
 def _controller(trial: TrialData, notes: list[str]):
     kind = trial.avatar
     if kind == "ca":
-        policy = trial.policy or "ca_dqn.pt"
+        policy = trial.policy or DEFAULT_CA_POLICY
         pol = _load_policy(policy)
         if not isinstance(pol, Exception):
             return pol.make_controller(), f"ca ({policy})"
@@ -122,7 +123,7 @@ def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_
     # a CA steps at the Delta t it was trained for: simulate the trial at that step, with the
     # jitter rescaled so the phase diffusion (sigma^2 dt per second) is the same
     jit = max(0.0, float(jitter_std)) if np.isfinite(jitter_std) else 0.0
-    pol = _POLICIES.get(trial.policy or "ca_dqn.pt") if trial.avatar == "ca" else None
+    pol = _POLICIES.get(trial.policy or DEFAULT_CA_POLICY) if trial.avatar == "ca" else None
     pol_dt = getattr(pol, "dt", None) if pol is not None and not isinstance(pol, Exception) else None
     if pol_dt and abs(pol_dt - sim_dt) > 1e-12:
         jit *= float(np.sqrt(sim_dt / pol_dt))

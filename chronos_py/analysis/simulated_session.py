@@ -21,6 +21,7 @@ from typing import Sequence
 import numpy as np
 
 from chronos_py.core.avatars import NaiveController
+from chronos_py.policy import DEFAULT_CA_POLICY
 from chronos_py.core.graphs import ring
 from chronos_py.core.kuramoto import GaussianFrequencies, coupling_matrix
 from chronos_py.core.order import order_parameter
@@ -168,7 +169,7 @@ def write_simulated_session(path: str | Path, *, seed: int = 0, n: int = 5,
                 graph="solo" if cond == "Solo" else "ring", directed=False, participants=pids,
                 adjacency=A_h.astype(int).tolist(), avatar=avatar, avatar_attach=attach,
                 avatar_observes=observes, replaced=replaced,
-                policy="ca_dqn.pt" if avatar == "ca" else None, coupling=1.25), now)
+                policy=DEFAULT_CA_POLICY if avatar == "ca" else None, coupling=1.25), now)
             rec.write("/slots", SlotAssignment(trial_index=ti, server_time_ns=now, slot_seed=ti,
                                                slots={str(p): {str(k + 1): v for k, v in enumerate(s)}
                                                       for p, s in slots.items()}), now)

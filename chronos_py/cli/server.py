@@ -34,6 +34,7 @@ log = logging.getLogger("chronos.server")
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from chronos_py.policy import DEFAULT_CA_POLICY
     from chronos_py.wire.zconfig import add_zenoh_args
 
     p = argparse.ArgumentParser(prog="chronos-server", description=__doc__.split("\n", 2)[2].strip(),
@@ -62,8 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--avatar", default="none", choices=("ca", "naive", "fixed", "none"),
                    help="the virtual player: ca (a trained policy, --policy), naive, fixed (constant "
                         "frequency, --fixed-omega) or none (default)")
-    f.add_argument("--policy", default="ca_plan_obs.pt",
-                   help="CA policy (bundled name or path; default %(default)s, the delay-robust one, docs/policies.md)")
+    f.add_argument("--policy", default=DEFAULT_CA_POLICY,
+                   help="CA policy (bundled name or path; default %(default)s, the default CA, docs/policies.md)")
     f.add_argument("--fixed-omega", type=float, default=4.0, help="fixed avatar frequency, rad/s")
     f.add_argument("--avatar-coupling", type=float, default=1.25, help="avatar coupling c (c / neighbours)")
     f.add_argument("--duration", type=float, default=None, help="trial length, s (default: until Ctrl-C)")

@@ -434,7 +434,10 @@ class SessionMachine:
         cond = self.spec.conditions[t.condition]
         if cond.estimates_frequency:
             self._estimate_solo(series, now, out)
-        still = [p for p in self.expected if p not in self.missing
+        # a replaced participant is asked to rest while the avatar takes their place
+        av = self.setup.avatar if self.setup is not None else None
+        resting = {av.replaces} if av is not None and av.replaces and av.replaced_behaviour == "rest" else set()
+        still = [p for p in self.expected if p not in self.missing and p not in resting
                  and (p not in series or series[p].position_range < STILL_RANGE
                       or (cond.estimates_frequency and abs(self.solo.get(p, {}).get(t.index, 0.0)) < STILL_OMEGA))]
         out.append(self._trial_event("stopped", now, started_ns=self.started_ns, stopped_ns=now,

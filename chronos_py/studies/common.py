@@ -27,11 +27,12 @@ from typing import Callable, Sequence
 import numpy as np
 
 from chronos_py import resources
+from chronos_py.policy import DEFAULT_CA_POLICY
 from chronos_py.core.avatars import (BIND_COUPLING, CAController, NaiveController, has_capability,
                                      mlp_q_function)
 
 DT = 0.01  # s, the paper's step
-DEFAULT_POLICY = "ca_dqn_paper.pt"
+DEFAULT_POLICY = DEFAULT_CA_POLICY
 REFERENCE_ENV = "CHRONOS_REFERENCE_JSON"
 DEFAULT_WINDOW_S = 5.0  # T_w of the group synchronization index (docs/model.md §2: the paper gives none)
 

@@ -44,6 +44,7 @@ import numpy as np
 import yaml
 
 from chronos_py import resources
+from chronos_py.policy import DEFAULT_CA_POLICY
 
 NAME = "netdelay"
 DEFAULT_PROTOCOL = "delay_proof.yaml"
@@ -54,7 +55,7 @@ COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "C
 SOURCES: tuple[str, ...] = ("recorded", "hilbert")
 #: ``--policy auto`` tries these bundled policies first: the delay-robust avatar trained on the
 #: server's phase estimates (docs/policies.md): the model-predictive one, then the lead law
-AUTO_PREFERRED: tuple[str, ...] = ("ca_plan_obs.pt", "ca_lead_obs.pt")
+AUTO_PREFERRED: tuple[str, ...] = (DEFAULT_CA_POLICY, "ca_plan_obs.pt", "ca_lead_obs.pt")
 #: bundled policies tried by ``--policy auto`` after any policy of the delay-robust kind
 AUTO_FALLBACK: tuple[str, ...] = ("ca_dqn.pt", "ca_dqn_paper.pt")
 

@@ -6,6 +6,7 @@ import json
 
 import pytest
 
+from chronos_py.policy import DEFAULT_CA_POLICY
 from chronos_py.protocol.records import SoloFrequency, TrialEvent
 from chronos_py.protocol.session import ResumeError, prepare_session
 from chronos_py.protocol.spec import ProtocolError
@@ -20,7 +21,7 @@ def lab(tmp_path):
     """demo.yaml as a lab file whose policy is a (non-TorchScript) file beside it: only hashed here."""
     (tmp_path / "pol.pt").write_bytes(b"not really torchscript, only hashed here")
     (tmp_path / "pol.json").write_text(json.dumps({"kind": "ca_dqn_v1", "dt": 0.025}))
-    text = (data_dir("protocols") / "demo.yaml").read_text().replace("file: ca_dqn.pt", "file: pol.pt")
+    text = (data_dir("protocols") / "demo.yaml").read_text().replace(f"file: {DEFAULT_CA_POLICY}", "file: pol.pt")
     p = tmp_path / "lab.yaml"
     p.write_text(text)
     return p

@@ -90,7 +90,7 @@ def test_netdelay_quick_end_to_end(tmp_path):
     assert "| 0.2 |" in (out / "summary.md").read_text()
 
 
-def test_auto_picks_the_server_trained_delay_policy():
+def test_auto_picks_the_default_ca():
     path, why = nd.pick_policy("auto")
-    assert path.name == "ca_plan_obs.pt" and why.startswith("auto")
+    assert path.name == nd.DEFAULT_CA_POLICY and why.startswith("auto")
     assert nd.pick_policy("ca_dqn.pt")[0].name == "ca_dqn.pt"
