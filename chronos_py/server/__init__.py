@@ -1,6 +1,7 @@
 """The networked real-time core: coordinator (40 Hz tick, Algorithm 1, avatar, views) over Zenoh.
 
-See :class:`chronos_py.server.coordinator.Coordinator` and ``docs/wire-protocol.md``.
+See :class:`chronos_py.server.coordinator.Coordinator`, ``docs/coordinator.md`` (its API) and
+``docs/wire-protocol.md`` (what it does each tick).
 """
 
 from .coordinator import Coordinator

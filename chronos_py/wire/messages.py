@@ -9,7 +9,8 @@ Chronos mapping of the hand). Models are strict (no type coercion: ``"1"`` is no
 unknown fields (``extra="forbid"``) and non-finite numbers. A float field accepts a JSON integer
 (``2`` for 2.0, as JavaScript writes it); an integer field accepts only an integral JSON number
 without a fraction (``5.0`` is refused). ``Model.model_json_schema()`` gives the
-JSON schema (used for the MCAP channels and ``docs/wire-protocol.md``).
+JSON schema (used for the MCAP channels and ``docs/schemas/``; each message is described in
+``docs/wire-messages.md``).
 
 Key expressions for each message are in :mod:`chronos_py.wire.keys`.
 """

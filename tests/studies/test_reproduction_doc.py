@@ -1,4 +1,5 @@
-"""docs/reproduction.md: every figure it shows is committed, small, and made by a study of this package."""
+"""docs/reproduction.md: every figure it shows is committed, small, and made by a study of this package;
+every page under docs/ (and CHANGELOG.md) is under 20 KB and speaks only of the project."""
 
 import re
 from pathlib import Path
@@ -18,14 +19,22 @@ def test_reproduction_figures_exist_and_are_small():
     assert "/work/" not in text  # the project speaks only of itself
 
 
+#: pages over the limit for now; each must be split into reference pages (and its history moved
+#: to docs/notes/), then taken off this list
+OVER_LIMIT = {"deployment.md"}
+
+
 def test_reference_docs_and_notes_stay_small_and_local():
     """The reference pages hold current tables, the history is in docs/notes/: every page under 20 KB."""
     root = DOCS.parent
-    pages = [DOCS / f for f in ("reproduction.md", "performance.md", "policies.md", "model.md")]
-    pages += sorted((DOCS / "notes").glob("*.md")) + [root / "CHANGELOG.md"]
-    assert len(pages) > 6
+    pages = sorted(DOCS.rglob("*.md")) + [root / "CHANGELOG.md"]
+    assert {"wire-protocol.md", "wire-messages.md", "reproduction.md", "README.md"} <= {p.name for p in pages}
     for p in pages:
         text = p.read_text()
-        assert len(text.encode()) <= 20_000, (p.name, len(text.encode()))
+        size = len(text.encode())
+        if p.parent == DOCS and p.name in OVER_LIMIT:
+            assert size > 20_000, f"{p.name} is {size} bytes now: take it off OVER_LIMIT"
+        else:
+            assert size <= 20_000, (str(p.relative_to(root)), size)
         assert "/work/" not in text, p.name
         assert "DESIGN §" not in text, p.name  # cite docs/model.md, which is in the repository

@@ -1,5 +1,6 @@
-"""A participant written from docs/wire-protocol.md alone: plain ``zenoh`` and ``json``, nothing
-from chronos_py (tests/wire/test_conformance.py runs it as a subprocess against a real server).
+"""A participant written from docs/wire-protocol.md and docs/wire-messages.md alone: plain ``zenoh``
+and ``json``, nothing from chronos_py (tests/wire/test_conformance.py runs it as a subprocess against
+a real server).
 
     python plain_participant.py ENDPOINT PID [SESSION]
 
