@@ -8,7 +8,7 @@ import pytest
 
 from chronos_py.protocol.schedule import make_schedule
 from chronos_py.protocol.spec import ProtocolError, load_protocol, parse_protocol
-from chronos_py.resources import data_dir
+from chronos_py.resources import bundled_names, data_dir
 
 GOOD = """\
 version: 1
@@ -141,8 +141,14 @@ def test_top_level_not_a_mapping_and_several_problems_listed():
 
 
 def test_unknown_file_says_what_is_bundled(tmp_path):
-    with pytest.raises(FileNotFoundError, match="demo.yaml"):
+    # the message lists the bundled protocols by the bare names that load_protocol accepts
+    with pytest.raises(FileNotFoundError) as e:
         load_protocol("no_such_protocol.yaml")
+    msg = str(e.value)
+    assert "'no_such_protocol.yaml' not found" in msg
+    names = msg.split("bundled protocols: ")[1].rstrip(")").split(", ")
+    assert names == bundled_names("protocols") and "demo" in names
+    assert load_protocol("demo") == load_protocol("demo.yaml")
     p = tmp_path / "mine.yaml"
     p.write_text(GOOD.replace("seed: 1", "seed: true"))
     with pytest.raises(ProtocolError, match=re.escape(f"{p}:4: seed:")):
