@@ -135,21 +135,31 @@ def r_of_t_figure(groups: Sequence[dict], sessions: Sequence, out: Path) -> list
         return []
     ncol = min(6, len(panels))
     nrow = math.ceil(len(panels) / ncol)
-    fig, axes = plt.subplots(nrow, ncol, figsize=(WIDTH_IN if ncol < 6 else 12.0, 1.9 * nrow + 0.95),
-                             squeeze=False, sharey=True)
+    width_in, height_in = (WIDTH_IN if ncol < 6 else 12.0), 1.9 * nrow + 0.95
+    fig, axes = plt.subplots(nrow, ncol, figsize=(width_in, height_in), squeeze=False)
+    # fixed margins (inches) instead of tight_layout: the panels are a regular grid, and measuring
+    # every tick label of every panel is most of this figure's drawing time
+    left, right, top, bottom, col_gap, row_gap = 0.62, 0.12, 0.82, 0.7, 0.16, 0.5
+    panel_w = (width_in - left - right - (ncol - 1) * col_gap) / ncol
+    panel_h = (height_in - top - bottom - (nrow - 1) * row_gap) / nrow
+    fig.subplots_adjust(left=left / width_in, right=1 - right / width_in, top=1 - top / height_in,
+                        bottom=bottom / height_in, wspace=col_gap / panel_w, hspace=row_gap / panel_h)
     for ax in axes.flat[len(panels):]:
         ax.axis("off")
     multi = len(groups) > 1
-    for ax, (g, tr) in zip(axes.flat, panels):
+    max_points = int(2 * DPI * width_in / ncol)  # two per pixel column of a panel
+    for i, (ax, (g, tr)) in enumerate(zip(axes.flat, panels)):
         r_net, r_tot = order_series(tr.theta, tr.has_avatar)
         t = np.arange(len(r_net)) * tr.dt
-        ax.plot(t, r_net, color=NET_COLOR, lw=0.9, label="r_net(t): network humans")
+        ax.plot(*_envelope(t, r_net, max_points), color=NET_COLOR, lw=0.9)
         if tr.has_avatar:
-            ax.plot(t, r_tot, color=TOT_COLOR, lw=0.9, label="r_tot(t): humans and avatar")
+            ax.plot(*_envelope(t, r_tot, max_points), color=TOT_COLOR, lw=0.9)
         cond = tr.condition or "?"
         ax.set_title((f"{g['group']} · " if multi else "") + f"trial {tr.index} · {cond}"
                      + ("" if tr.complete else " (unfinished)"), fontsize=8)
         ax.set_ylim(0, 1.02)
+        ax.set_yticks((0.0, 0.5, 1.0), ("0", "0.5", "1") if i % ncol == 0 else ())
+        ax.xaxis.set_major_locator(_plt_ticker().MaxNLocator(4))
         ax.tick_params(labelsize=7)
         ax.grid(alpha=0.3)
     for ax in axes[:, 0]:
@@ -164,10 +174,36 @@ def r_of_t_figure(groups: Sequence[dict], sessions: Sequence, out: Path) -> list
                  va="top")
     fig.legend(handles=h, loc="upper left", bbox_to_anchor=(0.01, 1 - 0.34 / height), fontsize=8,
                ncol=2, frameon=False)
-    _layout(fig, 0.55, 0.3)
     _caption(fig, "r(t) = |(1/N) Σ_k exp(iθ_k(t))| at each 25 ms tick; a participant without a "
                   "sample for 0.5 s is left out at that tick, as on the server.")
     return _save(fig, out, "r_of_t")
+
+
+def _plt_ticker():
+    import matplotlib.ticker
+
+    return matplotlib.ticker
+
+
+def _envelope(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, y)`` with at most about ``max_points`` points: a series longer than that is cut into
+    buckets, each kept as its minimum and maximum in time order, so the drawn line covers exactly
+    the range the full series covers at every pixel column (no dip or peak is lost)."""
+    n = len(y)
+    if n <= max_points:
+        return t, y
+    buckets = max(1, max_points // 2)
+    edges = np.linspace(0, n, buckets + 1).astype(int)
+    keep = []
+    for a, b in zip(edges[:-1], edges[1:]):
+        seg = y[a:b]
+        if not np.isfinite(seg).any():
+            keep.append(a)  # a gap stays a gap
+            continue
+        lo, hi = a + int(np.nanargmin(seg)), a + int(np.nanargmax(seg))
+        keep.extend(sorted({lo, hi}))
+    idx = np.asarray(keep)
+    return t[idx], y[idx]
 
 
 def _solo_per_trial(session) -> dict[int, list[float]]:

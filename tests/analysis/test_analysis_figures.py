@@ -47,3 +47,22 @@ def test_figures_name_what_they_show(figures):
     report = (figures / "report.md").read_text()
     for name in FIGURES:
         assert f"({name}.png)" in report and f"`{name}.svg`" in report
+
+
+def test_long_series_drawn_as_their_envelope():
+    """A series longer than the panel has pixel columns is drawn through each bucket's minimum and
+    maximum: at most the cap, every extreme kept, a gap kept as a gap."""
+    import numpy as np
+
+    from chronos_py.analysis.figures import _envelope
+
+    rng = np.random.default_rng(3)
+    y = rng.uniform(0, 1, 40 * 600)
+    y[5000:5400] = np.nan
+    t = np.arange(len(y)) * 0.025
+    td, yd = _envelope(t, y, 500)
+    assert len(yd) <= 500 and np.all(np.diff(td) > 0)
+    assert np.nanmin(yd) == np.nanmin(y) and np.nanmax(yd) == np.nanmax(y)
+    assert np.isnan(yd).any()
+    short = np.linspace(0, 1, 100)
+    assert _envelope(short, short, 500)[1] is short
