@@ -295,7 +295,7 @@ def _main(argv: list[str] | None) -> int:
         refuse_secrets_in_cfg(args.cfg)
         security = RouterSecurity.from_args(args.secrets, session)
         if listen:
-            cfg = security.apply(cfg)
+            cfg = security.apply(cfg, connects_out=bool(connect))
         elif security.secrets is not None and security.secrets.server is not None:
             cfg = apply_client_auth(cfg, security.secrets.server)
     except ValueError as e:
@@ -356,6 +356,7 @@ def _main(argv: list[str] | None) -> int:
         if lsl is not None:
             lsl.start(coord.now_ns)
         with coord:
+            security.router_opened()  # the router has read its password dictionary: delete it
             # Announced once the session (and the embedded router) is open, so a process that
             # reads this line can connect at once.
             if listen:

@@ -63,12 +63,14 @@ def recover(source: str | Path, destination: str | Path, overwrite: bool = False
 
 
 def _copy(source: Path, destination: Path, tmp: Path) -> RecoveryReport:
+    from chronos_py.security.files import create_data_file
+
     stats: dict = {}
     n_msg = n_meta = 0
     last_t: int | None = None
     schema_map: dict[int, int] = {}
     channel_map: dict[int, int] = {}
-    with open(source, "rb", buffering=1 << 20) as src, open(tmp, "wb") as dst:
+    with open(source, "rb", buffering=1 << 20) as src, create_data_file(tmp, exclusive=False) as dst:
         writer = Writer(dst, compression=CompressionType.ZSTD)
         started = False
         for rec in iter_records(src, stats):

@@ -103,17 +103,20 @@ class Recorder:
         :meth:`flush` yourself).
     chunk_size: bytes after which the mcap library closes a chunk by itself.
     compression: ``"zstd"`` (default), ``"lz4"`` or ``"none"``.
+    file_mode: permission bits of a created file (default ``$CHRONOS_FILE_MODE`` or 0640,
+        :func:`chronos_py.security.files.data_file_mode`).
     """
 
     def __init__(self, output: str | Path | IO[bytes], session_id: str = "", *,
                  flush_interval_s: float = 0.5, chunk_size: int = 256 * 1024,
-                 compression: str = "zstd"):
+                 compression: str = "zstd", file_mode: int | None = None):
         self.session_id = session_id
         self.path: Path | None = None
         if isinstance(output, (str, Path)):
             self.path = Path(output)
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream: IO[bytes] = open(self.path, "xb")
+            from chronos_py.security.files import create_data_file
+            self._stream: IO[bytes] = create_data_file(self.path, file_mode)
             self._owns_stream = True
         else:
             self._stream = output

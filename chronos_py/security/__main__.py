@@ -6,7 +6,8 @@ account from it for that participant's computer::
     python -m chronos_py.security generate --participants 1-5 --out secrets.yaml
     python -m chronos_py.security extract secrets.yaml --participant 3 --out p3.yaml
 
-The server reads the whole file (``chronos-server --secrets secrets.yaml``); participant 3's
+``--with-synth`` also creates an account that may act as *every* participant (for the host of
+``chronos-server --synthetic``); without it there is none. The server reads the whole file (``chronos-server --secrets secrets.yaml``); participant 3's
 computer gets only ``p3.yaml`` (``chronos-client --participant 3 --secrets p3.yaml``). Passwords
 are never printed.
 """
@@ -49,8 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser("generate", help="a new secrets file with random passwords")
     g.add_argument("--participants", required=True, help="ids, e.g. 1-5 or 1,2,4")
-    g.add_argument("--multi-user", default="synth", help="name of the account acting for all "
-                   "(synthetic humans); '' for none (default %(default)s)")
+    g.add_argument("--with-synth", nargs="?", const="synth", default=None, metavar="USER",
+                   help="also create an account that may act as every participant (synthetic humans; "
+                        "user name USER, default 'synth'); without it there is none")
     g.add_argument("--out", required=True)
     g.add_argument("--force", action="store_true")
     e = sub.add_parser("extract", help="one participant's account, for that participant's computer")
@@ -61,10 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         if args.cmd == "generate":
-            s = generate_secrets(_ids(args.participants), multi_user=args.multi_user or None)
+            s = generate_secrets(_ids(args.participants), multi_user=args.with_synth or None)
             _write_private(Path(args.out), s.model_dump(mode="json"), args.force)
             print(f"wrote {args.out}: {len(s.participants)} participant accounts"
-                  + (f" + '{args.multi_user}' for all" if args.multi_user else "")
+                  + (f" + '{args.with_synth}' for all" if args.with_synth else "")
                   + " + the console token (mode 0600)")
         else:
             acc = load_secrets(args.secrets).for_participant(args.participant)

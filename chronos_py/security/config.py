@@ -13,22 +13,28 @@ Client side (participant GUI, synthetic humans)::
 
 Passwords come only from a secrets file (``--secrets FILE`` or ``$CHRONOS_SECRETS``), never from
 the command line: :func:`refuse_secrets_in_cfg` rejects ``--cfg transport/auth/...`` entries.
-The dictionary file Zenoh needs is written to a private temporary folder (mode 0700, file 0600)
-and removed when the context ends.
+The dictionary file Zenoh needs is written to a private temporary folder (mode 0700, file 0600,
+:mod:`chronos_py.security.files`), removed as soon as the router has read it
+(:meth:`RouterSecurity.router_opened`) and again on every exit path (:meth:`RouterSecurity.close`,
+also at interpreter exit); a folder a killed server left behind is removed at the next start. The
+embedded router gets only the accounts that may log in to it: the server's own account (and its
+password) only when the router also connects out to another router.
 """
 
 from __future__ import annotations
 
+import atexit
 import json
+import logging
 import os
 import shutil
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TextIO
 
 from chronos_py.security.acl import build_router_acl
+from chronos_py.security.files import make_auth_dir, remove_stale_auth_dirs
 from chronos_py.security.secrets import SECRETS_ENV, Account, Secrets, SecretsError, load_secrets
 
 __all__ = ["RouterSecurity", "apply_client_auth", "refuse_secrets_in_cfg", "resolve_secrets_path",
@@ -71,10 +77,13 @@ class RouterSecurity:
     leaves the config open and :meth:`announce` prints :data:`UNAUTHENTICATED_BANNER`.
     """
 
-    def __init__(self, secrets: Secrets | None, session: str, *, source: str | None = None):
+    def __init__(self, secrets: Secrets | None, session: str, *, source: str | None = None,
+                 tmp_root: str | os.PathLike | None = None):
         self.secrets = secrets
         self.session = session
         self.source = source
+        self.tmp_root = tmp_root
+        self.connects_out = False
         self._tmp: Path | None = None
 
     @classmethod
@@ -96,31 +105,58 @@ class RouterSecurity:
         self.close()
 
     def close(self) -> None:
+        """Remove the password folder (idempotent; also registered to run at interpreter exit)."""
         if self._tmp is not None:
             shutil.rmtree(self._tmp, ignore_errors=True)
             self._tmp = None
+            atexit.unregister(self.close)
+
+    def router_opened(self) -> None:
+        """The router has read its dictionary (Zenoh reads it when the session opens): the clear-text
+        file is not needed any more."""
+        self.close()
+
+    @property
+    def auth_dir(self) -> Path | None:
+        """The private folder holding the dictionary while it exists (None otherwise)."""
+        return self._tmp
+
+    def _server_user(self) -> str | None:
+        if self.connects_out and self.secrets is not None and self.secrets.server is not None:
+            return self.secrets.server.user
+        return None
 
     def acl(self) -> dict:
         if self.secrets is None:
             raise SecretsError("no secrets: unauthenticated mode has no ACL")
-        server_user = self.secrets.server.user if self.secrets.server else None
-        return build_router_acl(self.session, self.secrets.accounts(), server_user=server_user)
+        accounts = self.secrets.accounts()
+        if self.secrets.server is not None and not self.connects_out:
+            accounts.pop(self.secrets.server.user, None)
+        return build_router_acl(self.session, accounts, server_user=self._server_user())
 
-    def apply(self, cfg):
-        """Insert ``transport/auth/usrpwd`` and ``access_control`` into ``cfg`` (a zenoh.Config)."""
+    def apply(self, cfg, *, connects_out: bool = False):
+        """Insert ``transport/auth/usrpwd`` and ``access_control`` into ``cfg`` (a zenoh.Config);
+        first remove password folders that killed servers left behind (also when unauthenticated).
+
+        ``connects_out``: the router also connects to another router (a mesh), so it logs in with
+        the server's own account; otherwise that account is left out of the router's config."""
+        for stale in remove_stale_auth_dirs(self.tmp_root):
+            logging.getLogger("chronos.security").warning(
+                "removed the password folder %s that a stopped server left behind", stale)
         if self.secrets is None:
             return cfg
         if not self.secrets.participants and not self.secrets.multi:
             raise SecretsError(f"secrets file {self.source!r}: no participant accounts")
+        self.connects_out = bool(connects_out)
         if self._tmp is None:
-            self._tmp = Path(tempfile.mkdtemp(prefix="chronos-auth-"))
-            os.chmod(self._tmp, 0o700)
+            self._tmp = make_auth_dir(self.tmp_root)
+            atexit.register(self.close)
         dict_file = self._tmp / "usrpwd.txt"
         fd = os.open(dict_file, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(self.secrets.dictionary_text())
+            f.write(self.secrets.dictionary_text(include_server=self.connects_out))
         usrpwd: dict = {"dictionary_file": str(dict_file)}
-        if self.secrets.server is not None:
+        if self.connects_out and self.secrets.server is not None:
             usrpwd.update(user=self.secrets.server.user, password=self.secrets.server.password)
         cfg.insert_json5("transport/auth/usrpwd", json.dumps(usrpwd))
         cfg.insert_json5("access_control", json.dumps(self.acl()))

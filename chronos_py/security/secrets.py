@@ -137,9 +137,11 @@ class Secrets(BaseModel):
                 return acc
         raise SecretsError(f"no 'multi' account in the secrets file covers participants {sorted(want)}")
 
-    def dictionary_text(self) -> str:
-        """Zenoh's usrpwd dictionary file content: ``user:password`` per line."""
-        return "".join(f"{a.user}:{a.password}\n" for a in self.all_accounts())
+    def dictionary_text(self, include_server: bool = True) -> str:
+        """Zenoh's usrpwd dictionary file content: ``user:password`` per line (the server's own
+        account only with ``include_server``)."""
+        return "".join(f"{a.user}:{a.password}\n" for a in self.all_accounts()
+                       if include_server or a is not self.server)
 
 
 def _where(loc: tuple) -> str:
@@ -212,10 +214,10 @@ def load_credentials(path: str | os.PathLike, participants: list[int] | None = N
         raise SecretsError(f"secrets file {str(path)!r}: {e}") from None
 
 
-def generate_secrets(pids: list[int], *, rng_bytes=os.urandom, multi_user: str | None = "synth") -> Secrets:
-    """A fresh secrets set: ``p<N>`` accounts for ``pids`` (+ a ``multi`` account covering them
-    all, named ``multi_user``), passwords of 24 random url-safe characters from ``rng_bytes``,
-    and a console token of 32."""
+def generate_secrets(pids: list[int], *, rng_bytes=os.urandom, multi_user: str | None = None) -> Secrets:
+    """A fresh secrets set: ``p<N>`` accounts for ``pids`` (+, only when ``multi_user`` names it, a
+    ``multi`` account that may act as every one of them: the synthetic-humans host's), passwords
+    of 24 random url-safe characters from ``rng_bytes``, and a console token of 32."""
     import base64
 
     def pw() -> str:

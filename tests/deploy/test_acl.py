@@ -35,7 +35,7 @@ def _seeded_bytes(seed: int):
 @pytest.fixture(scope="module")
 def secured():
     """(router session, endpoint, secrets) for participants 1..3 + a multi account for 1..3."""
-    secrets = generate_secrets([1, 2, 3], rng_bytes=_seeded_bytes(9))
+    secrets = generate_secrets([1, 2, 3], rng_bytes=_seeded_bytes(9), multi_user="synth")
     with RouterSecurity(secrets, S) as sec:
         cfg, ep = router_config()
         sec.apply(cfg)

@@ -146,7 +146,7 @@ def test_participant_client_logs_in_with_its_own_account_only(tmp_path, account)
     (hand samples, presence) gets through."""
     import os
 
-    secrets = generate_secrets([1, 2, 3])
+    secrets = generate_secrets([1, 2, 3], multi_user="synth")    # the server's synthetic humans 1-2
     full = tmp_path / "secrets.yaml"
     full.write_text(yaml.safe_dump(secrets.model_dump(mode="json")))
     full.chmod(0o600)

@@ -101,7 +101,8 @@ def test_router_security_dictionary_file_is_private_and_removed():
         cfg = sec.apply(zenoh.Config())
         usrpwd = __import__("json").loads(cfg.get_json("transport/auth/usrpwd"))
         dict_file = Path(usrpwd["dictionary_file"])
-        assert dict_file.read_text() == s.dictionary_text()
+        assert dict_file.read_text() == s.dictionary_text(include_server=False)  # it never connects out
+        assert s.server.password not in dict_file.read_text()
         assert dict_file.stat().st_mode & 0o077 == 0
         acl = __import__("json").loads(cfg.get_json("access_control"))
         assert acl["enabled"] is True and acl["default_permission"] == "deny"
@@ -187,7 +188,7 @@ def test_generate_and_extract_cli(tmp_path):
 
     full, own = tmp_path / "secrets.yaml", tmp_path / "p3.yaml"
     r = subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-5",
-                        "--out", str(full)], capture_output=True, text=True, timeout=60)
+                        "--with-synth", "--out", str(full)], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     r = subprocess.run([sys.executable, "-m", "chronos_py.security", "extract", str(full), "--participant", "3",
                         "--out", str(own)], capture_output=True, text=True, timeout=60)
