@@ -71,6 +71,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--instance", type=int, default=None,
                    help="this client's instance id (default: random; tells two clients with one number apart)")
     add_zenoh_args(p, default_mode="client", default_connect=(DEFAULT_ENDPOINT,))
+    from chronos_py.security.tls import add_tls_args
+    add_tls_args(p, "client")
     return p
 
 
@@ -190,12 +192,13 @@ def main(argv: list[str] | None = None) -> int:
         refuse_secrets_in_cfg(args.cfg)
         secrets_path = resolve_secrets_path(args.secrets)
         account = load_credentials(secrets_path, [args.participant]) if secrets_path else None
-        config_from_args(args)  # validate the zenoh flags once, before opening a window
+        from chronos_py.security.tls import apply_tls
+        apply_tls(config_from_args(args)[0], args)  # validate the zenoh and TLS flags once, before a window
     except ValueError as err:  # SecretsError is a ValueError
         return fail(str(err))
 
     def zenoh_config():
-        return apply_client_auth(config_from_args(args)[0], account)
+        return apply_client_auth(apply_tls(config_from_args(args)[0], args), account)
 
     try:
         device = make_device(args.input, track_px=Layout(*size).track_px, keyboard_speed=args.keyboard_speed,

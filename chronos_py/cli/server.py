@@ -82,6 +82,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "YAML path; default: chronos-synth's built-in humans)")
     s.add_argument("--synthetic-seed", type=int, default=0,
                    help="seed of the synthetic humans' random draws (default 0)")
+    s.add_argument("--synthetic-cfg", action="append", default=[], metavar="KEY:VALUE",
+                   help="a zenoh config entry for the synthetic humans only, e.g. their client "
+                        "certificate for mutual TLS (repeatable; the server's own transport/ and connect/ "
+                        "--cfg entries, --max-message-size and --tls-ca are passed on to them as well)")
     t = p.add_argument_group("coordinator")
     t.add_argument("--tick-hz", type=float, default=40.0,
                    help="coordinator rate: ticks (one view per participant each) per second (default 40)")
@@ -116,7 +120,23 @@ def build_parser() -> argparse.ArgumentParser:
     from chronos_py.console.cli import add_console_args
     add_console_args(p)
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
+    from chronos_py.security.tls import add_tls_args
+    add_tls_args(p, "server")
     return p
+
+
+def _child_cfg(args) -> list[str]:
+    """The --cfg entries a synthetic human started by the server gets: the server's own transport
+    and connection settings (TLS, lease, retry, ...) but not its endpoints or mode, then
+    --synthetic-cfg (which wins)."""
+    out = []
+    for e in args.cfg:
+        key = e.split(":", 1)[0].strip().strip("/")
+        if key.startswith("transport/") or (key.startswith("connect/") and key != "connect/endpoints"):
+            out += ["--cfg", e]
+    for e in args.synthetic_cfg:
+        out += ["--cfg", e]
+    return out
 
 
 def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Popen:
@@ -131,7 +151,11 @@ def _spawn_synth(pids: str, endpoint: str, session: str, args) -> subprocess.Pop
         cmd.append("-v")
     if getattr(args, "_secrets_source", None):   # the same secrets file (a 'multi' account covers them)
         cmd += ["--secrets", args._secrets_source]
-    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL)
+    if getattr(args, "max_message_size", None) is not None:
+        cmd += ["--max-message-size", str(args.max_message_size)]
+    from chronos_py.security.tls import tls_child_args
+    cmd += tls_child_args(args) + _child_cfg(args)
+    return subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=sys.stdout, stderr=sys.stderr)
 
 
 def _live_sink(args, base):
@@ -234,6 +258,11 @@ def _main(argv: list[str] | None) -> int:
 
     try:
         cfg, listen, connect = config_from_args(args)
+        from chronos_py.security.tls import apply_tls
+        cfg = apply_tls(cfg, args)
+        for e in args.synthetic_cfg:
+            if ":" not in e:
+                raise ValueError(f"--synthetic-cfg {e!r}: expected KEY:VALUE")
         roster = parse_participants(args.participants)
         if args.graph == "custom":
             from chronos_py.server.trial import parse_edges
@@ -302,8 +331,12 @@ def _main(argv: list[str] | None) -> int:
         print(f"chronos-server: {e}", file=sys.stderr)
         return 2
     args._secrets_source = security.source
+    from chronos_py.security.tls import describe_mode, security_mode
+    mode = security_mode(cfg, listen, connect, authenticated=security.authenticated,
+                         acl=bool(listen) and security.authenticated)
     if listen:
         security.announce(sys.stderr)
+    print(describe_mode(mode), file=sys.stderr, flush=True)
 
     endpoint = loopback_endpoint(listen[0]) if listen else (connect[0] if connect else None)
     stop = threading.Event()
@@ -323,13 +356,15 @@ def _main(argv: list[str] | None) -> int:
     rc = 0
     try:
         if plan is not None:
-            recorder = plan.open_recorder(_policy_metadata_for(args, session, listen, connect))
+            recorder = plan.open_recorder({**_policy_metadata_for(args, session, listen, connect),
+                                           "security": mode})
         elif args.record:
             from chronos_py.recording.writer import Recorder
             # a generated id already names the time; a chosen one gets it appended
             name = session if args.session is None else f"{session}-{time.strftime('%Y%m%d-%H%M%S')}"
             rec_path = Path(args.record) / f"{name}.mcap"
             recorder = Recorder(rec_path, session_id=session)
+            recorder.add_metadata("security", mode)
             free_plan.recording_path = recorder.path
         sink, live = _live_sink(args, recorder)
         if args.lsl:
@@ -394,6 +429,7 @@ def _main(argv: list[str] | None) -> int:
                 rc = int(summary.exit_code)
             else:
                 print(_free_summary_line(summary, coord), flush=True)
+            print(describe_mode(mode), flush=True)
     except KeyboardInterrupt:
         rc = 130
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up

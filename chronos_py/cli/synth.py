@@ -42,6 +42,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "sets it to its own pid)")
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     add_zenoh_args(p, default_mode="client", default_connect=("tcp/127.0.0.1:7447",))
+    from chronos_py.security.tls import add_tls_args
+    add_tls_args(p, "client")
     return p
 
 
@@ -69,6 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             humans = default_humans(pids, args.seed)
         cfg, _, connect = config_from_args(args)
+        from chronos_py.security.tls import apply_tls
+        cfg = apply_tls(cfg, args)
         from chronos_py.security import (apply_client_auth, load_credentials, refuse_secrets_in_cfg,
                                          resolve_secrets_path)
         refuse_secrets_in_cfg(args.cfg)

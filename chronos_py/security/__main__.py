@@ -64,7 +64,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.cmd == "generate":
             s = generate_secrets(_ids(args.participants), multi_user=args.with_synth or None)
-            _write_private(Path(args.out), s.model_dump(mode="json"), args.force)
+            _write_private(Path(args.out), s.model_dump(mode="json", exclude_none=True), args.force)
             print(f"wrote {args.out}: {len(s.participants)} participant accounts"
                   + (f" + '{args.with_synth}' for all" if args.with_synth else "")
                   + " + the console token (mode 0600)")

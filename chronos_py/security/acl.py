@@ -90,14 +90,26 @@ def server_rules(session: str, rule_prefix: str = "server") -> list[dict[str, An
              "key_exprs": [keys.session_all(session)]}]
 
 
+def _subject(sid: str, user: str, common_names: Mapping[str, str]) -> dict[str, Any]:
+    """A subject matching ``user``; bound also to a TLS client certificate common name when the
+    account names one (Zenoh matches a subject only when every attribute it lists matches)."""
+    subject: dict[str, Any] = {"id": sid, "usernames": [user]}
+    if user in common_names:
+        subject["cert_common_names"] = [common_names[user]]
+    return subject
+
+
 def build_router_acl(session: str, accounts: Mapping[str, Iterable[int]],
-                     server_user: str | None = None) -> dict[str, Any]:
+                     server_user: str | None = None,
+                     common_names: Mapping[str, str] | None = None) -> dict[str, Any]:
     """The ``access_control`` section of the embedded router's zenoh config.
 
     ``accounts`` maps a user name to the participant ids it may act for (e.g. from
     :meth:`chronos_py.security.secrets.Secrets.accounts`); ``server_user`` (if any) gets
-    :func:`server_rules`. Default permission is *deny*.
+    :func:`server_rules`; ``common_names`` binds user names to TLS client certificate common names
+    (:func:`_subject`). Default permission is *deny*.
     """
+    common_names = dict(common_names or {})
     keys.check_session(session)
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
@@ -111,13 +123,13 @@ def build_router_acl(session: str, accounts: Mapping[str, Iterable[int]],
         prefix = f"u{i}"
         r = participant_rules(session, pids, prefix)
         rules += r
-        subjects.append({"id": f"{prefix}:subject", "usernames": [user]})
+        subjects.append(_subject(f"{prefix}:subject", user, common_names))
         policies.append({"id": f"{prefix}:policy", "rules": [x["id"] for x in r],
                          "subjects": [f"{prefix}:subject"]})
     if server_user is not None:
         r = server_rules(session)
         rules += r
-        subjects.append({"id": "server:subject", "usernames": [server_user]})
+        subjects.append(_subject("server:subject", server_user, common_names))
         policies.append({"id": "server:policy", "rules": [x["id"] for x in r],
                          "subjects": ["server:subject"]})
     return {"enabled": True, "default_permission": "deny", "rules": rules,

@@ -132,7 +132,8 @@ class RouterSecurity:
         accounts = self.secrets.accounts()
         if self.secrets.server is not None and not self.connects_out:
             accounts.pop(self.secrets.server.user, None)
-        return build_router_acl(self.session, accounts, server_user=self._server_user())
+        return build_router_acl(self.session, accounts, server_user=self._server_user(),
+                                common_names=self.secrets.common_names())
 
     def apply(self, cfg, *, connects_out: bool = False):
         """Insert ``transport/auth/usrpwd`` and ``access_control`` into ``cfg`` (a zenoh.Config);

@@ -14,6 +14,10 @@ A secrets file is YAML (keep it mode 0600, outside the repository)::
     console:                # optional: the web console's access token (else a fresh one per run)
       token: "long random string"
 
+An account may also name ``cert_common_name``: with TLS client certificates (mutual TLS) the
+router then accepts that account only over a link whose client certificate has that common name
+(docs/deployment.md, "TLS").
+
 The server reads the whole file (``chronos-server --secrets FILE`` or the ``CHRONOS_SECRETS``
 environment variable); a participant's machine only needs its own entry (the same format with a
 single participant, or a file holding just ``user:`` and ``password:``). User names and
@@ -50,6 +54,8 @@ class Account(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
     user: _Str
     password: _Str = Field(repr=False)
+    cert_common_name: _Str | None = Field(default=None, description="the common name its TLS client "
+                                          "certificate must have (mutual TLS only)")
 
     @field_validator("user", "password")
     @classmethod
@@ -111,6 +117,10 @@ class Secrets(BaseModel):
         for acc in self.multi:
             out[acc.user] = sorted(set(acc.participants))
         return out
+
+    def common_names(self) -> dict[str, str]:
+        """User name -> the TLS client certificate common name bound to it (accounts that name one)."""
+        return {a.user: a.cert_common_name for a in self.all_accounts() if a.cert_common_name}
 
     def all_accounts(self) -> list[Account]:
         return ([self.server] if self.server else []) + \

@@ -84,11 +84,11 @@ def free_tcp_port(host: str = "127.0.0.1") -> int:
         return s.getsockname()[1]
 
 
-_PORT0 = re.compile(r"^(tcp|udp)/(.+):0$")
+_PORT0 = re.compile(r"^(tcp|udp|tls)/(.+):0$")
 
 
 def resolve_port0(endpoints: Sequence[str]) -> list[str]:
-    """Replace ``tcp/HOST:0`` by ``tcp/HOST:<a free port>``."""
+    """Replace ``tcp/HOST:0`` (also ``udp/``, ``tls/``) by the same endpoint with a free port."""
     out = []
     for ep in endpoints:
         m = _PORT0.match(ep)
@@ -171,4 +171,4 @@ def config_from_args(args: argparse.Namespace) -> tuple[zenoh.Config, list[str],
 
 def loopback_endpoint(listen_endpoint: str) -> str:
     """An endpoint a local process can connect to for a listen endpoint (0.0.0.0 -> 127.0.0.1)."""
-    return re.sub(r"^(tcp|udp)/(0\.0\.0\.0|\*|\[::\])", r"\1/127.0.0.1", listen_endpoint)
+    return re.sub(r"^(tcp|udp|tls|quic)/(0\.0\.0\.0|\*|\[::\])", r"\1/127.0.0.1", listen_endpoint)
