@@ -116,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="accounts for Zenoh user/password authentication and the router's per-participant "
                         "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
                         "taken from the command line. Without it the server runs UNAUTHENTICATED")
+    p.add_argument("--zenoh-log", default=None, metavar="FILTER",
+                   help="route Zenoh's own log into this server's log with this filter (RUST_LOG syntax; "
+                        "'security' = warnings, failed logins and ACL denials, the default with --secrets; "
+                        "'off' = not at all, the default without)")
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     from chronos_py.console.cli import add_console_args
     add_console_args(p)
@@ -123,6 +127,17 @@ def build_parser() -> argparse.ArgumentParser:
     from chronos_py.security.tls import add_tls_args
     add_tls_args(p, "server")
     return p
+
+
+def _zenoh_log(args, authenticated: bool):
+    """Start routing Zenoh's log into ours (chronos_py.security.zlog) when asked or authenticated."""
+    from chronos_py.security.zlog import SECURITY_FILTER, ZenohLogBridge
+
+    choice = args.zenoh_log or ("security" if authenticated else "off")
+    if choice == "off":
+        return None
+    bridge = ZenohLogBridge(SECURITY_FILTER if choice == "security" else choice)
+    return bridge if bridge.start() else None
 
 
 def _child_cfg(args) -> list[str]:
@@ -337,6 +352,7 @@ def _main(argv: list[str] | None) -> int:
     if listen:
         security.announce(sys.stderr)
     print(describe_mode(mode), file=sys.stderr, flush=True)
+    zlog = _zenoh_log(args, security.authenticated)
 
     endpoint = loopback_endpoint(listen[0]) if listen else (connect[0] if connect else None)
     stop = threading.Event()
@@ -430,6 +446,9 @@ def _main(argv: list[str] | None) -> int:
             else:
                 print(_free_summary_line(summary, coord), flush=True)
             print(describe_mode(mode), flush=True)
+            if zlog is not None:
+                zlog.close()
+                print(zlog.summary(), flush=True)
     except KeyboardInterrupt:
         rc = 130
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up
