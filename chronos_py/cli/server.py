@@ -129,6 +129,18 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _rejections_line(coord) -> str | None:
+    """The session's refused inputs by kind and what the recording kept of them (None: none)."""
+    by_kind = coord.stats()["rejected"]
+    total = sum(by_kind.values())
+    if not total:
+        return None
+    book = coord.rejection_book
+    kinds = ", ".join(f"{k} {n}" for k, n in sorted(by_kind.items(), key=lambda kv: -kv[1]))
+    return (f"rejected inputs: {total} ({kinds}); {book.recorded_in_full} recorded in full on /rejected, "
+            f"{book.summarized} counted on /rejected_counts")
+
+
 def _zenoh_log(args, authenticated: bool):
     """Start routing Zenoh's log into ours (chronos_py.security.zlog) when asked or authenticated."""
     from chronos_py.security.zlog import SECURITY_FILTER, ZenohLogBridge
@@ -445,6 +457,9 @@ def _main(argv: list[str] | None) -> int:
                 rc = int(summary.exit_code)
             else:
                 print(_free_summary_line(summary, coord), flush=True)
+            line = _rejections_line(coord)
+            if line:
+                print(line, flush=True)
             print(describe_mode(mode), flush=True)
             if zlog is not None:
                 zlog.close()

@@ -68,7 +68,8 @@ register("/phases", _R + "PhaseEstimates", "coordinator", "per tick: positions, 
 register("/avatar", _R + "AvatarState", "coordinator", "per tick with an avatar, as its views showed it: theta_a, omega_a, x_a, action, Q-values, xi")
 register("/slots", _R + "SlotAssignment", "coordinator", "per trial: slot -> identity of every participant's view")
 register("/trial_config", _R + "TrialConfig", "coordinator", "the interaction set-up as applied by the coordinator")
-register("/rejected", _R + "RejectedInput", "coordinator", "a refused payload, its reason and the running count")
+register("/rejected", _R + "RejectedInput", "coordinator", "a refused payload, its reason and the running count (the first few per participant and kind)")
+register("/rejected_counts", _R + "RejectedCounts", "coordinator", "at most once per second per participant and kind: how many more were refused")
 register("/tick_stats", _R + "TickStats", "coordinator", "1 Hz tick pacing statistics")
 
 

@@ -154,6 +154,7 @@ class Coordinator:
             self._thread.stop()
             self._thread = None
         self.staging.close()
+        self.staging.record_rejection_counts(self.clock.now_ns(), final=True)
         self.control.close()
         if self._z is not None and self._own_z:
             with contextlib.suppress(Exception):
@@ -223,6 +224,11 @@ class Coordinator:
     @property
     def gate(self) -> InputGate:
         return self.staging.gate
+
+    @property
+    def rejection_book(self):
+        """What the rejected inputs cost the recording (:class:`~.rejections.RejectionBook`)."""
+        return self.staging.rejection_book
 
     @property
     def counts(self) -> Counter:
@@ -388,6 +394,7 @@ class Coordinator:
             self._last_stats_ns = now
             stats = records.tick_stats(now, k, self.pacer, self.proc_ns, int(self.tick_hz), self.gate.rejected_total)
             self._sink.put(keys.TOPIC_TICK, stats, now)
+            self.staging.record_rejection_counts(now)
         trace.mark("periodic")
         if k % SNAPSHOT_EVERY == 0:  # the observers' snapshot, published by reference swap
             t_snap = time.monotonic_ns()

@@ -26,6 +26,7 @@ from chronos_py.wire.records import RejectedInput
 
 from .ingest import InputGate
 from .realtime import INGEST_POLL_S, INGEST_PRIORITY, QuietWindow, try_fifo
+from .rejections import RejectionBook
 from .sink import SinkPump
 
 log = logging.getLogger("chronos.server")
@@ -76,6 +77,7 @@ class IngestStaging:
         self._staged = np.zeros(0, dtype=bool)
         self._unrowed: dict[int, tuple[float, int, int]] = {}  # pid -> (x, client ns, receipt ns)
         self._rejections: dict[int, Rejections] = {}
+        self.rejection_book = RejectionBook()  # what the rejections cost the recording
         self.rejection_version = 0  # counts the rejections attributed to a participant
         self._devices: dict[int, str] = {}
 
@@ -142,6 +144,12 @@ class IngestStaging:
         with self._gate_lock:
             self.gate.forget(pid)
 
+    def record_rejection_counts(self, now_ns: int, final: bool = False) -> None:
+        """Record the /rejected_counts summaries due at ``now_ns`` (all pending ones when ``final``)."""
+        book = self.rejection_book
+        for rc in (book.flush(now_ns) if final else book.due(now_ns)):
+            self._sink.put(keys.TOPIC_REJECTED_COUNTS, rc, now_ns)
+
     def rejections(self) -> dict[int, Rejections]:
         return dict(self._rejections)
 
@@ -204,13 +212,19 @@ class IngestStaging:
         self._sink.put(keys.TOPIC_HAND, s, recv)
 
     def _reject(self, key: str, payload: bytes, recv: int, err: WireError, count: int) -> None:
-        rec = RejectedInput(server_time_ns=recv, key=key, kind=err.kind, detail=err.detail,
-                            payload=payload[:REJECTED_PAYLOAD_CHARS].decode("utf-8", "replace"), count=count)
-        self._sink.put(keys.TOPIC_REJECTED, rec, recv)
+        """Count a rejection; record it in full on /rejected or counted on /rejected_counts
+        (:class:`~.rejections.RejectionBook`: a flood costs the recording a fixed amount)."""
         try:
             pid = keys.participant_of(key)
         except ValueError:
             pid = None
+        full, summaries = self.rejection_book.add(pid, err.kind, key, err.detail, recv)
+        if full:
+            rec = RejectedInput(server_time_ns=recv, key=key, kind=err.kind, detail=err.detail,
+                                payload=payload[:REJECTED_PAYLOAD_CHARS].decode("utf-8", "replace"), count=count)
+            self._sink.put(keys.TOPIC_REJECTED, rec, recv)
+        for rc in summaries:
+            self._sink.put(keys.TOPIC_REJECTED_COUNTS, rc, recv)
         if pid is not None:
             before = self._rejections.get(pid)
             self._rejections[pid] = Rejections((before.count if before else 0) + 1, err.kind)

@@ -7,7 +7,7 @@ from .codec import DECODE_KINDS, WireError, decode, encode
 from .messages import (PROTOCOL_VERSION, Admission, TRIAL_STATES, WIRE_MODELS, X_LIMIT, AnswerAck, BallSlot,
                        ClockPing, ClockPong, ControlEvent, HandSample, Presence, QuestionnaireAnswer,
                        QuestionnairePrompt, QuestionOption, TrialState, View)
-from .records import (RECORD_MODELS, AvatarState, LatencySample, PhaseEstimates, RejectedInput,
+from .records import (RECORD_MODELS, AvatarState, LatencySample, PhaseEstimates, RejectedCounts, RejectedInput,
                       SlotAssignment, StateChange, TickStats, TrialConfig)
 
 __all__ = [
@@ -15,5 +15,5 @@ __all__ = [
     "WIRE_MODELS", "X_LIMIT", "AnswerAck", "BallSlot", "ClockPing", "ClockPong", "ControlEvent",
     "HandSample", "Admission", "Presence", "QuestionnaireAnswer", "QuestionnairePrompt", "QuestionOption",
     "TrialState", "View", "RECORD_MODELS", "AvatarState", "LatencySample", "PhaseEstimates",
-    "RejectedInput", "SlotAssignment", "StateChange", "TickStats", "TrialConfig",
+    "RejectedCounts", "RejectedInput", "SlotAssignment", "StateChange", "TickStats", "TrialConfig",
 ]

@@ -139,6 +139,27 @@ class RejectedInput(RecordModel):
     count: int = Field(description="how many of this kind so far")
 
 
+class RejectedCounts(RecordModel):
+    """Rejected inputs of one participant and kind that were counted, not recorded in full.
+
+    The server records the first few rejections per participant and kind in full on ``/rejected``
+    (:class:`RejectedInput`); after that, at most one of these per participant and kind per second
+    says how many more arrived, so that a flood costs the recording a fixed amount."""
+
+    v: Literal[1] = PROTOCOL_VERSION
+    server_time_ns: int
+    participant: int | None = Field(description="the participant the key names (None: no participant "
+                                                "id in the key, or beyond the number of participants "
+                                                "tracked one by one)")
+    kind: str
+    key: str = Field(description="the key of the latest one")
+    count: int = Field(description="how many since the previous record of this participant and kind")
+    total: int = Field(description="how many of this participant and kind since the start, in full or not")
+    first_ns: int = Field(description="server time of the first one counted here")
+    last_ns: int = Field(description="server time of the latest one counted here")
+    detail: str = Field(description="the reason given for the latest one")
+
+
 class TickStats(RecordModel):
     """Once per second: tick pacing statistics."""
 
@@ -153,5 +174,5 @@ class TickStats(RecordModel):
 
 RECORD_MODELS: tuple[type[RecordModel], ...] = (
     PhaseEstimates, AvatarState, SlotAssignment, TrialConfig, StateChange, LatencySample,
-    RejectedInput, TickStats,
+    RejectedInput, RejectedCounts, TickStats,
 )

@@ -25,15 +25,19 @@ def hand(pid, seq, x=0.5, **kw):
 
 
 def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
+    from chronos_py.server.rejections import FULL_PER_KIND
+
     caplog.set_level(logging.WARNING, logger="chronos.server.ingest")
     hand_count = Counter()
-    rejected = []
+    rejected, summed = [], []
 
     def sink(topic, msg, t):
         if topic == "/hand":
             hand_count[msg.participant] += 1
         elif topic == "/rejected":
             rejected.append(msg)
+        elif topic == "/rejected_counts":
+            summed.append(msg)
 
     with Coordinator(session="t", zenoh_config=router_config(port), sink=sink, roster={1, 2, 3}) as coord:
         runner = SynthRunner(default_humans([1, 2], seed=1), client_config(port), session="t", seed=1,
@@ -93,7 +97,10 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
         assert len(logged) == 1, (kind, len(logged))
     assert counts["non_finite"] == 2 and counts["replayed_seq"] == 2
     assert counts["flood"] >= 250  # 400 sent, ~80/s + a burst of 20 let through
-    assert len(rejected) == sum(counts.values())  # every rejection is recorded
+    # every rejection is recorded: the first ones per participant and kind in full, the rest counted
+    assert len(rejected) + sum(r.count for r in summed) == sum(counts.values())
+    assert len([r for r in rejected if r.kind == "flood"]) == FULL_PER_KIND
+    assert summed and all(r.kind == "flood" and r.participant == 3 for r in summed)
     # the legitimate participants lost nothing and kept receiving views at 40 Hz
     for pid in (1, 2):
         sent = runner.sent // 2
