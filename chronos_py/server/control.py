@@ -10,6 +10,7 @@ called from any thread.
 from __future__ import annotations
 
 import logging
+import secrets
 import threading
 from collections import Counter, deque
 from dataclasses import dataclass
@@ -329,7 +330,7 @@ class ControlPlane:
         now = self._now_ns()
         with self._lock:
             self._question_seq += 1
-            qid = f"t{trial_index if trial_index is not None else 'x'}-p{pid}-{self._question_seq}"
+            qid = new_question_id()
             opts = [QuestionOption(value=int(o), label=(labels or {}).get(int(o), "none" if int(o) == 0
                                                                           else f"ball {int(o)}"))
                     for o in options]
@@ -390,3 +391,10 @@ class ControlPlane:
                         reason=reason, server_time_ns=recv)
         self._z.put(keys.ack(self.session_id, pid), encode(ack))
         self._sink.put(keys.TOPIC_ACK, ack, recv)
+
+
+def new_question_id() -> str:
+    """A questionnaire prompt's id: 128 random bits from the operating system (``secrets``, not a
+    seeded generator: the id must not be predictable), so that nobody answers a prompt not sent to
+    them or answers ahead of it."""
+    return "q-" + secrets.token_urlsafe(16)

@@ -105,3 +105,4 @@ class RejectionBook:
             for (pid, _), n in self.totals.items():
                 out[pid] += n
             return dict(out)
+

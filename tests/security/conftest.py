@@ -1,6 +1,9 @@
-"""The security tests share the deployment tests' helpers (real CLIs, real Zenoh on loopback)."""
+"""The security tests share the deployment and server tests' helpers (real CLIs, real Zenoh on
+loopback)."""
 
 import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "deploy"))
+_TESTS = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(_TESTS / "server"))
+sys.path.insert(0, str(_TESTS / "deploy"))
