@@ -118,3 +118,32 @@ def test_mutual_tls_with_certificates_bound_to_accounts(tmp_path):
     p3_hand = [m for m in rec["/hand"] if m.message["participant"] == 3]
     assert len(p3_hand) > 20
     assert len({m.message["instance"] for m in p3_hand}) == 1    # all from the run with its own certificate
+
+
+def test_tls_flags_endpoints_and_mode(tmp_path):
+    import argparse
+
+    import zenoh
+
+    from chronos_py.security.tls import add_tls_args, apply_tls, describe_mode, security_mode
+    from chronos_py.wire.zconfig import add_zenoh_args, loopback_endpoint, resolve_port0
+
+    (ep,) = resolve_port0(["tls/127.0.0.1:0"])
+    assert ep.startswith("tls/127.0.0.1:") and not ep.endswith(":0")
+    assert loopback_endpoint("tls/0.0.0.0:7447") == "tls/127.0.0.1:7447"
+    p = argparse.ArgumentParser()
+    add_zenoh_args(p)
+    add_tls_args(p, "client")
+    with pytest.raises(ValueError, match="--tls-ca .*no such file"):
+        apply_tls(zenoh.Config(), p.parse_args(["--tls-ca", str(tmp_path / "missing.pem")]))
+    pem = tmp_path / "ca.pem"
+    pem.write_text("x")
+    with pytest.raises(ValueError, match="go together"):
+        apply_tls(zenoh.Config(), p.parse_args(["--tls-cert", str(pem)]))
+    from chronos_py.wire.zconfig import config_from_args
+    args = p.parse_args(["--tls-ca", str(pem), "--cfg", 'transport/link/tls/root_ca_certificate:"other.pem"'])
+    cfg = apply_tls(config_from_args(args)[0], args)
+    assert cfg.get_json("transport/link/tls/root_ca_certificate") == '"other.pem"'   # --cfg wins
+    mode = security_mode(zenoh.Config(), ["tcp/0.0.0.0:7447", "tls/0.0.0.0:7448"], [], False, False)
+    assert mode["tls"] == "some" and mode["authenticated"] == "false"
+    assert describe_mode(mode) == "security: UNAUTHENTICATED, TLS on some endpoints only, no ACL"
