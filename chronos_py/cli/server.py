@@ -119,6 +119,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--zenoh-log", default=None, metavar="FILTER",
                    help="route Zenoh's own log into this server's log with this filter (RUST_LOG syntax; "
                         "'security' = warnings, failed logins and ACL denials, the default with --secrets; "
+                        "'logins' = without the ACL's per-message lines, for large sessions; "
                         "'off' = not at all, the default without)")
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     from chronos_py.console.cli import add_console_args
@@ -143,12 +144,12 @@ def _rejections_line(coord) -> str | None:
 
 def _zenoh_log(args, authenticated: bool):
     """Start routing Zenoh's log into ours (chronos_py.security.zlog) when asked or authenticated."""
-    from chronos_py.security.zlog import SECURITY_FILTER, ZenohLogBridge
+    from chronos_py.security.zlog import PRESETS, ZenohLogBridge
 
     choice = args.zenoh_log or ("security" if authenticated else "off")
     if choice == "off":
         return None
-    bridge = ZenohLogBridge(SECURITY_FILTER if choice == "security" else choice)
+    bridge = ZenohLogBridge(PRESETS.get(choice, choice))
     return bridge if bridge.start() else None
 
 

@@ -38,8 +38,11 @@ __all__ = ["ZenohLogBridge", "SECURITY_FILTER", "parse_line", "SecurityEvents"]
 #: Zenoh's warnings and errors, the router's login checks and the ACL's decisions
 SECURITY_FILTER = ("warn,zenoh_transport::unicast::establishment::accept=debug,"
                    "zenoh::net::routing::interceptor::access_control=trace")
-#: Zenoh's warnings and errors only (no per-message ACL lines: no ACL denials either)
-QUIET_FILTER = "warn"
+#: Zenoh's warnings and errors and the router's login checks, without the ACL's per-message lines
+#: (no ACL denials then, and none of their cost)
+LOGINS_FILTER = "warn,zenoh_transport::unicast::establishment::accept=debug"
+#: the named filters of ``chronos-server --zenoh-log``
+PRESETS = {"security": SECURITY_FILTER, "logins": LOGINS_FILTER}
 FULL_EVENTS = 5
 SUMMARY_EVERY_S = 10.0
 
