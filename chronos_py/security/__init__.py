@@ -6,7 +6,12 @@
 * :mod:`~chronos_py.security.config` - applying both to a ``zenoh.Config`` (router and client),
   and the loud banner of the unauthenticated mode;
 * :mod:`~chronos_py.security.preflight` - checks made before a session starts (recording folder
-  writable, free disk space).
+  writable, free disk space);
+* :mod:`~chronos_py.security.files` - the permission bits of recordings and exports, and the
+  router's temporary password folder (removed once read, stale ones at the next start);
+* :mod:`~chronos_py.security.tls` - TLS flags, their Zenoh entries, and the session's security mode;
+* :mod:`~chronos_py.security.zlog` - Zenoh's own log in the server's log: failed logins and ACL
+  denials, bounded.
 
 See docs/deployment.md.
 """
