@@ -24,6 +24,7 @@ from chronos_py.wire.messages import (TRIAL_STATES, Admission, AnswerAck, ClockP
 from chronos_py.wire.records import LatencySample, StateChange
 
 from .clock import ClockStats
+from .rejections import RejectionBook
 from .sink import SinkPump
 
 log = logging.getLogger("chronos.server")
@@ -63,10 +64,12 @@ class ControlPlane:
 
     def __init__(self, session_id: str, sink: SinkPump, now_ns: Callable[[], int], tick_hz: float,
                  ping_interval_ns: int, roster: set[int] | None,
-                 instance_of: Callable[[int], int | None] = lambda pid: None):
+                 instance_of: Callable[[int], int | None] = lambda pid: None,
+                 rejection_book: RejectionBook | None = None):
         self.session_id = session_id
         #: the client instance whose hand samples are accepted for a pid (None: none yet)
         self._instance_of = instance_of
+        self.rejection_book = rejection_book or RejectionBook()  # what refused answers cost the recording
         self.counts: Counter = Counter()
         self._sink, self._now_ns, self._roster = sink, now_ns, roster
         self._ping_ticks = max(1, int(round(ping_interval_ns / 1e9 * tick_hz)))
@@ -361,6 +364,9 @@ class ControlPlane:
             self._sink.put(keys.TOPIC_PROMPT, q.prompt, now)
 
     def _answer(self, key: str, payload: bytes, recv: int) -> None:
+        """Check an answer and acknowledge it. It is recorded (/answer, /ack) when accepted the first
+        time; a refused or repeated one only while the rejection book records that participant's
+        kind in full, then counted on /rejected_counts (a flood of answers costs a fixed amount)."""
         try:
             pid = keys.participant_of(key)
             a = decode(payload, QuestionnaireAnswer, where=key)
@@ -369,28 +375,36 @@ class ControlPlane:
             if self.counts["bad_answer"] == 1:
                 log.warning("bad questionnaire answer: %s", e)
             return
-        self._sink.put(keys.TOPIC_ANSWER, a, recv)
-        reason = None
+        reason = kind = None
         with self._lock:
             q = self._questions.get(a.question_id)
             if a.participant != pid:
-                reason = f"payload participant {a.participant} does not match the key's {pid}"
+                reason, kind = f"payload participant {a.participant} does not match the key's {pid}", "answer_mismatch"
             elif q is None or q.prompt.participant != pid:
-                reason = f"unknown question {a.question_id!r}"
+                reason, kind = f"unknown question {a.question_id!r}", "answer_unknown_question"
             elif q.answered is not None:
+                kind = "answer_repeated"
                 if q.answered != a.choice:
                     reason = f"already answered ({q.answered})"
             elif recv > q.prompt.deadline_ns:
-                reason = "the question timed out"
+                reason, kind = "the question timed out", "answer_timed_out"
             elif a.choice not in {o.value for o in q.prompt.options}:
-                reason = f"choice {a.choice} is not one of the options"
+                reason, kind = f"choice {a.choice} is not one of the options", "answer_bad_choice"
             else:
                 q.answered = a.choice
                 self._answers.append(Answer(pid, q.prompt.trial_index, a.choice, recv))
         ack = AnswerAck(participant=pid, question_id=a.question_id, choice=a.choice, accepted=reason is None,
                         reason=reason, server_time_ns=recv)
         self._z.put(keys.ack(self.session_id, pid), encode(ack))
-        self._sink.put(keys.TOPIC_ACK, ack, recv)
+        record = True
+        if kind is not None:
+            self.counts[kind] += 1
+            record, summaries = self.rejection_book.add(pid, kind, key, reason or "repeated", recv)
+            for rc in summaries:
+                self._sink.put(keys.TOPIC_REJECTED_COUNTS, rc, recv)
+        if record:
+            self._sink.put(keys.TOPIC_ANSWER, a, recv)
+            self._sink.put(keys.TOPIC_ACK, ack, recv)
 
 
 def new_question_id() -> str:

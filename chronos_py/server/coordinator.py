@@ -43,6 +43,7 @@ from .control import ControlPlane
 from .ingest import InputGate
 from .pacing import NO_TRACE, Handoff, SectionTrace, TickThread, timing_stats
 from .participants import ParticipantTable, TrialOrder
+from .rejections import RejectionBook
 from .sink import Sink, SinkPump
 from .snapshot import SnapshotBuilder
 from .staging import IngestStaging
@@ -88,9 +89,12 @@ class Coordinator:
         self._switch = rt.SwitchInterval()
         self._sink = SinkPump(sink, self.window.is_held if self.window.enabled else None)
         gate = InputGate(roster=set(roster) if roster else None, rate_limit_hz=rate_limit_hz or 2.0 * self.tick_hz)
+        book = RejectionBook()  # one bound on what rejected hand samples and answers cost the recording
         self.control = ControlPlane(self.session_id, self._sink, self.clock.now_ns, self.tick_hz,
-                                    int(ping_interval_s * 1e9), gate.roster, instance_of=gate.instance_of)
-        self.staging = IngestStaging(gate, self._sink, self.window, self.clock.now_ns, self.control.taken, hand_queue)
+                                    int(ping_interval_s * 1e9), gate.roster, instance_of=gate.instance_of,
+                                    rejection_book=book)
+        self.staging = IngestStaging(gate, self._sink, self.window, self.clock.now_ns, self.control.taken, hand_queue,
+                                     book)
         self.table = ParticipantTable(estimator, self.dt, int(stale_after_s * 1e9))
         self.views = ViewWriter(self.window, self._sink if record_views and self._sink.enabled else None)
         self.policies = PolicyCache()

@@ -59,7 +59,8 @@ class IngestStaging:
     """
 
     def __init__(self, gate: InputGate, sink: SinkPump, window: QuietWindow, now_ns: Callable[[], int],
-                 on_taken: Callable[[str, bytes, int], None], hand_queue: int = 65536):
+                 on_taken: Callable[[str, bytes, int], None], hand_queue: int = 65536,
+                 rejection_book: RejectionBook | None = None):
         self.gate = gate
         self.counts: Counter = Counter()
         self._sink, self._window, self._now_ns, self._on_taken = sink, window, now_ns, on_taken
@@ -77,7 +78,7 @@ class IngestStaging:
         self._staged = np.zeros(0, dtype=bool)
         self._unrowed: dict[int, tuple[float, int, int]] = {}  # pid -> (x, client ns, receipt ns)
         self._rejections: dict[int, Rejections] = {}
-        self.rejection_book = RejectionBook()  # what the rejections cost the recording
+        self.rejection_book = rejection_book or RejectionBook()  # what the rejections cost the recording
         self.rejection_version = 0  # counts the rejections attributed to a participant
         self._devices: dict[int, str] = {}
 

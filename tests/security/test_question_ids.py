@@ -47,3 +47,35 @@ def test_a_guessed_question_id_is_refused():
         assert [a[0] for a in coord.take_answers()] == [2]        # (participant, trial, choice, time)
         for s in subs:
             s.undeclare()
+
+
+def test_a_flood_of_refused_answers_is_recorded_with_a_bound():
+    """Every refused answer is acknowledged, but only the first ones per participant and kind are
+    recorded (/answer, /ack); the rest are counted on /rejected_counts."""
+    from collections import Counter
+
+    from chronos_py.server.rejections import FULL_PER_KIND
+
+    topics: Counter = Counter()
+    summed = []
+
+    def sink(topic, msg, t):
+        topics[topic] += 1
+        if topic == "/rejected_counts":
+            summed.append(msg)
+
+    cfg, ep = router_config(free_tcp_port())
+    with Coordinator(session="t", zenoh_config=cfg, sink=sink, roster={1, 2}) as coord, \
+            zenoh.open(client_config(ep)) as z:
+        got = Collector()
+        sub = z.declare_subscriber(keys.ack("t", 2), got)
+        time.sleep(0.3)
+        for i in range(300):
+            z.put(keys.answer("t", 2), encode(QuestionnaireAnswer(participant=2, question_id=f"guess-{i}",
+                                                                  choice=1, client_time_ns=0)))
+        assert wait_for(lambda: len(got.items) >= 300, timeout=10)
+        assert coord.counts["answer_unknown_question"] == 300
+        sub.undeclare()
+    assert topics["/answer"] == topics["/ack"] == FULL_PER_KIND
+    assert sum(r.count for r in summed) == 300 - FULL_PER_KIND
+    assert {(r.participant, r.kind) for r in summed} == {(2, "answer_unknown_question")}
