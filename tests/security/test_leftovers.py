@@ -80,6 +80,14 @@ def test_stale_folders_of_dead_servers_are_removed_live_ones_kept(tmp_path):
     assert mine.exists() and mine not in remove_stale_auth_dirs(tmp_path)  # this process is alive
 
 
+def _wait_listening(proc: subprocess.Popen) -> None:
+    for _ in range(50):                       # notes (e.g. on the policy) may come first
+        line = proc.stdout.readline()
+        if line.startswith("LISTENING") or not line:
+            break
+    assert line.startswith("LISTENING"), (line, proc.stderr.read() if proc.poll() is not None else "")
+
+
 def _auth_dirs(tmp: os.PathLike, pid: int):
     return sorted(p for p in os.scandir(tmp) if p.name.startswith(f"chronos-auth-{pid}-"))
 
@@ -113,7 +121,7 @@ def test_kill_9_leaves_a_folder_the_next_start_removes(tmp_path):
         second = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                   start_new_session=True)
         procs.append(second)
-        assert second.stdout.readline().startswith("LISTENING")
+        _wait_listening(second)
         assert _auth_dirs(tmp, first.pid) == []               # the stale one, removed at start
         assert _auth_dirs(tmp, second.pid) == []              # its own, removed once the router opened
         out, err = second.communicate(timeout=60)
@@ -137,7 +145,7 @@ def test_no_folder_after_a_normal_end_or_sigterm(tmp_path, how):
                          env=dict(cli_env(), TMPDIR=str(tmp)), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, start_new_session=True)
     try:
-        assert p.stdout.readline().startswith("LISTENING")
+        _wait_listening(p)
         if how == "sigterm":
             p.send_signal(signal.SIGTERM)
         p.communicate(timeout=60)
