@@ -359,6 +359,13 @@ def _main(argv: list[str] | None) -> int:
         print(f"chronos-server: {e}", file=sys.stderr)
         return 2
     args._secrets_source = security.source
+    if synth_ids and security.secrets is not None:
+        try:  # the synthetic humans log in with one account covering all of them
+            security.secrets.for_participants(list(synth_ids))
+        except ValueError as e:
+            print(f"chronos-server: --synthetic {args.synthetic}: {e} (make the secrets file with "
+                  f"python -m chronos_py.security generate --with-synth)", file=sys.stderr)
+            return 2
     from chronos_py.security.tls import describe_mode, security_mode
     mode = security_mode(cfg, listen, connect, authenticated=security.authenticated,
                          acl=bool(listen) and security.authenticated)

@@ -31,7 +31,7 @@ def _until_console(proc, timeout=60.0) -> tuple[list[str], str | None]:
 def test_console_line_token_and_secrets_token(tmp_path):
     secrets = tmp_path / "secrets.yaml"
     subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-2",
-                    "--out", str(secrets)], check=True, capture_output=True)
+                    "--with-synth", "--out", str(secrets)], check=True, capture_output=True)
     import yaml
     token = yaml.safe_load(secrets.read_text())["console"]["token"]
     assert len(token) >= 32

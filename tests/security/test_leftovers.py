@@ -214,3 +214,15 @@ def test_a_real_recording_is_0640_and_recover_keeps_it(tmp_path, monkeypatch):
                             str(rec), str(fixed)], env=env, capture_output=True, text=True, timeout=90)
         assert r.returncode == 0, r.stderr
         assert oct(fixed.stat().st_mode & 0o777) == oct(want)
+
+
+def test_synthetic_without_an_account_covering_them_is_a_clear_error(tmp_path):
+    secrets_file = tmp_path / "secrets.yaml"
+    secrets_file.write_text(yaml.safe_dump(generate_secrets([1, 2]).model_dump(mode="json", exclude_none=True)))
+    secrets_file.chmod(0o600)
+    r = subprocess.run([str(BIN / "chronos-server"), "--participants", "2", "--synthetic", "2", "--secrets",
+                        str(secrets_file), "--listen", f"tcp/127.0.0.1:{free_tcp_port()}", "--no-console"],
+                       env=cli_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "--synthetic 2: no 'multi' account in the secrets file covers participants [1, 2]" in r.stderr
+    assert "--with-synth" in r.stderr and "LISTENING" not in r.stdout
