@@ -382,14 +382,19 @@ def build_tables(paths: Iterable[str | Path], specs: Iterable[TableSpec] = TABLE
 
 
 def write_table(tab, path: Path, fmt: str) -> None:
-    if fmt == "parquet":
-        import pyarrow.parquet as pq
-        pq.write_table(tab, path, compression="zstd")
-    elif fmt == "csv":
-        import pyarrow.csv as pcsv
-        pcsv.write_csv(tab, path)
-    else:
+    """Write ``tab`` to ``path``, created with the data files' mode (0640 unless
+    ``$CHRONOS_FILE_MODE`` says otherwise; :func:`chronos_py.security.files.create_data_file`)."""
+    from chronos_py.security.files import create_data_file
+
+    if fmt not in FORMATS:
         raise ValueError(f"format {fmt!r}: one of {', '.join(FORMATS)}")
+    with create_data_file(path, exclusive=False) as f:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+            pq.write_table(tab, f, compression="zstd")
+        else:
+            import pyarrow.csv as pcsv
+            pcsv.write_csv(tab, f)
 
 
 def export_session(paths: Iterable[str | Path], out_dir: str | Path, fmt: str = "csv",
@@ -418,7 +423,10 @@ def export_session(paths: Iterable[str | Path], out_dir: str | Path, fmt: str = 
                             "rows": tables[s.name].num_rows,
                             "columns": {c.name: c.type for c in s.columns}} for s in specs},
     }
-    (out / "tables.json").write_text(json.dumps(manifest, indent=1), encoding="utf-8")
-    (out / "dictionary.md").write_text("# Data dictionary\n\n" + markdown() + "\n", encoding="utf-8")
+    from chronos_py.security.files import create_data_file
+    for name, text in (("tables.json", json.dumps(manifest, indent=1)),
+                       ("dictionary.md", "# Data dictionary\n\n" + markdown() + "\n")):
+        with create_data_file(out / name, exclusive=False) as f:
+            f.write(text.encode("utf-8"))
     return ExportResult(sid, files, {k: t.num_rows for k, t in tables.items()}, messages, written,
                         bad, undecodable)

@@ -193,7 +193,8 @@ def test_data_file_mode_default_env_and_explicit(tmp_path, monkeypatch):
 
 def test_a_real_recording_is_0640_and_recover_keeps_it(tmp_path, monkeypatch):
     """The real server records a short session; the file is 0640 under a umask that would make it
-    0664; chronos-recover's output too; CHRONOS_FILE_MODE=0600 makes it 0600."""
+    0664; chronos-recover's output and the exported tables too; CHRONOS_FILE_MODE=0600 makes them
+    0600."""
     for mode_env, want in ((None, 0o640), ("0600", 0o600)):
         rec_dir = tmp_path / f"rec{want:o}"
         env = dict(cli_env())
@@ -214,6 +215,19 @@ def test_a_real_recording_is_0640_and_recover_keeps_it(tmp_path, monkeypatch):
                             str(rec), str(fixed)], env=env, capture_output=True, text=True, timeout=90)
         assert r.returncode == 0, r.stderr
         assert oct(fixed.stat().st_mode & 0o777) == oct(want)
+        from chronos_py.export import export_session
+        out = tmp_path / f"export{want:o}"
+        monkeypatch.delenv("CHRONOS_FILE_MODE", raising=False)
+        if mode_env:
+            monkeypatch.setenv("CHRONOS_FILE_MODE", mode_env)
+        old = os.umask(0o002)
+        try:
+            for fmt in ("csv", "parquet"):
+                export_session([rec], out / fmt, fmt=fmt)
+        finally:
+            os.umask(old)
+        exported = [p for p in out.rglob("*") if p.is_file()]
+        assert len(exported) > 4 and {oct(p.stat().st_mode & 0o777) for p in exported} == {oct(want)}
 
 
 def test_synthetic_without_an_account_covering_them_is_a_clear_error(tmp_path):
