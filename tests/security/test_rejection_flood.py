@@ -18,6 +18,7 @@ from deploy_helpers import client_config, start_server, start_synth, stop_all
 
 pytestmark = pytest.mark.integration
 
+SESSION = "flood"
 FLOOD_HZ = 1000
 FLOOD_S = 5.0
 
@@ -50,16 +51,16 @@ def _session(tmp_path, name: str, flood: bool) -> tuple[dict, int, float]:
     1000 refused payloads per second on participant 1's own key for FLOOD_S seconds."""
     rec_dir = tmp_path / name
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    server, _ = start_server(["--participants", "1", "--countdown", "0", "--duration", "9",
+    server, _ = start_server(["--session", SESSION, "--participants", "1", "--countdown", "0", "--duration", "9",
                               "--wait-timeout", "20", "--record", str(rec_dir), "--listen", ep])
     procs = [server]
     sent, flood_s = 0, 0.0
     try:
-        procs.append(start_synth(1, ep, ["--duration", "30"]))
+        procs.append(start_synth(1, ep, ["--duration", "30", "--session", SESSION]))
         time.sleep(2.5)                                     # the trial is running
         if flood:
             with zenoh.open(client_config(ep)) as z:
-                pub = z.declare_publisher(keys.hand(keys.DEFAULT_SESSION, 1))
+                pub = z.declare_publisher(keys.hand(SESSION, 1))
                 time.sleep(0.3)
                 t0 = time.monotonic()
                 while (el := time.monotonic() - t0) < FLOOD_S:

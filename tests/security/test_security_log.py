@@ -19,6 +19,8 @@ from deploy_helpers import client_config, start_server, stop_all
 
 pytestmark = pytest.mark.integration
 
+S = "seclog"
+
 
 def test_parse_and_bound_events(caplog):
     """Lines as Zenoh 1.10 writes them: the ACL's listing of a new key is not a denial; a flood is
@@ -56,7 +58,7 @@ def test_real_server_logs_failed_logins_and_denials(tmp_path):
     sfile.write_text(yaml.safe_dump(secrets.model_dump(mode="json", exclude_none=True)))
     sfile.chmod(0o600)
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    server, listening = start_server(["--participants", "2", "--duration", "1", "--wait-timeout", "6",
+    server, listening = start_server(["--session", S, "--participants", "2", "--duration", "1", "--wait-timeout", "6",
                                       "--countdown", "0", "--secrets", str(sfile), "--listen", ep])
     try:
         assert listening == ep                       # stdout still carries the server's own lines
@@ -67,17 +69,17 @@ def test_real_server_logs_failed_logins_and_denials(tmp_path):
             time.sleep(0.3)
             t0 = time.monotonic()
             for i in range(1000):                     # 1000 denied puts on participant 2's key
-                c1.put(keys.hand(keys.DEFAULT_SESSION, 2), b"{}")
-            c1.put(keys.view(keys.DEFAULT_SESSION, 1), b"forged view")
+                c1.put(keys.hand(S, 2), b"{}")
+            c1.put(keys.view(S, 1), b"forged view")
             time.sleep(max(0.0, 1.0 - (time.monotonic() - t0)) + 0.5)
         out, err = server.communicate(timeout=60)
     finally:
         stop_all([server])
     assert server.returncode == 0, err
     assert err.count("authentication failed: the router refused a login") == 3
-    hand2 = f"ACL denied: p1 may not Put (ingress) on chronos/{keys.DEFAULT_SESSION}/hand/2"
+    hand2 = f"ACL denied: p1 may not Put (ingress) on chronos/{S}/hand/2"
     assert FULL_EVENTS >= err.count(hand2) >= 1                       # bounded, not 1000 lines
-    assert f"ACL denied: p1 may not Put (ingress) on chronos/{keys.DEFAULT_SESSION}/view/1" in err
+    assert f"ACL denied: p1 may not Put (ingress) on chronos/{S}/view/1" in err
     import re
     m = re.search(r"security events: (\d+) failed login\(s\), (\d+) message\(s\) denied by the ACL", out)
     assert m and int(m.group(1)) == 3

@@ -18,6 +18,8 @@ from tlscerts import make_lab_ca
 
 pytestmark = pytest.mark.integration
 
+SESSION = "tlslab"
+
 
 def _secrets_file(tmp_path, secrets: Secrets):
     f = tmp_path / "secrets.yaml"
@@ -36,6 +38,7 @@ def _account_file(tmp_path, secrets: Secrets, pid: int):
 
 def _synth(pid: int, ep: str, extra: list[str], duration_s: float = 2.0, seed: int = 3) -> subprocess.CompletedProcess:
     return subprocess.run([str(BIN / "chronos-synth"), "--participants", f"{pid}-{pid}", "--connect", ep,
+                           "--session", SESSION,
                            "--duration", str(duration_s), "--seed", str(seed), *extra], env=cli_env(), capture_output=True,
                           text=True, timeout=60)
 
@@ -48,7 +51,7 @@ def test_demo_session_over_tls_and_refused_clients(tmp_path):
     ep = f"tls/127.0.0.1:{port}"
     rec_dir = tmp_path / "rec"
     server, listening = start_server(
-        ["--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "4",
+        ["--session", SESSION, "--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "4",
          "--wait-timeout", "4", "--record", str(rec_dir), "--secrets", str(sfile), "--listen", ep,
          "--tls-cert", str(ca.server_cert), "--tls-key", str(ca.server_key), "--tls-ca", str(ca.ca)])
     try:
@@ -90,7 +93,7 @@ def test_mutual_tls_with_certificates_bound_to_accounts(tmp_path):
     ep = f"tls/127.0.0.1:{port}"
     rec_dir = tmp_path / "rec"
     server, _ = start_server(
-        ["--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "6",
+        ["--session", SESSION, "--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "6",
          "--wait-timeout", "4", "--record", str(rec_dir), "--secrets", str(sfile), "--listen", ep,
          "--tls-cert", str(ca.server_cert), "--tls-key", str(ca.server_key), "--tls-ca", str(ca.ca),
          "--tls-client-certs",
