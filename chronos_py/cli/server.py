@@ -124,6 +124,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-v", "--verbose", action="store_true", help="log at INFO level (default: warnings only)")
     from chronos_py.console.cli import add_console_args
     add_console_args(p)
+    from chronos_py.console.web_cli import add_web_args
+    add_web_args(p)
     add_zenoh_args(p, default_mode="router", default_listen=("tcp/0.0.0.0:7447",))
     from chronos_py.security.tls import add_tls_args
     add_tls_args(p, "server")
@@ -308,6 +310,8 @@ def _main(argv: list[str] | None) -> int:
                 require_pylsl()
             except LslUnavailable as e:
                 raise ValueError(str(e)) from None
+        from chronos_py.console.web_cli import check_web_args
+        check_web_args(args)
     except ValueError as e:
         print(f"chronos-server: {e}", file=sys.stderr)
         return 2
@@ -385,6 +389,7 @@ def _main(argv: list[str] | None) -> int:
     old = {s: signal.signal(s, _on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     synth = None
     console = None
+    web = None
     recorder = None
     live = None
     lsl = None
@@ -457,7 +462,12 @@ def _main(argv: list[str] | None) -> int:
                                  open_ended_trials=args.duration is None, announce=False)
             # run.desk is the session's OperatorDesk (chronos_py.protocol.operator): the
             # experimenter's controls, participant information and status, from any thread
-            console = open_console(args, coord, run.desk, security.secrets)
+            from chronos_py.console import web_cli
+            web = web_cli.open_web(args, session=session, roster=roster, endpoint=endpoint,
+                                   now_ns=coord.now_ns, secrets=security.secrets,
+                                   expired=lambda: run.desk.status().state in ("finished", "aborted"))
+            console = open_console(args, coord, run.desk, security.secrets, **web_cli.console_kw(web))
+            web_cli.announce(web, console)
             started = True
             summary = run.run(stop)
             if plan is not None:
@@ -486,6 +496,8 @@ def _main(argv: list[str] | None) -> int:
     finally:
         if console is not None:
             console.close()
+        if web is not None:
+            web.bridge.close()
         if synth is not None:
             try:
                 synth.wait(5)

@@ -128,6 +128,9 @@ class Hub:
                        "bad_requests": 0, "refused": 0, "build_errors": 0}
         self.stopping = False
         self.build_cpu_ns: deque = deque(maxlen=4096)  # CPU time of each push's state (console thread)
+        #: browser participants (chronos_py.console.participant): pid -> link path, and counters
+        self.links: dict[int, str] = {}
+        self.web_info: Callable[[], dict] | None = None
 
     # ------------------------------------------------------------------ state
     def console_info(self) -> dict:
@@ -138,8 +141,13 @@ class Hub:
 
     def state(self) -> dict:
         s = self.sources
-        return build_state(s.snapshot(), s.status(), s.now_ns(), threshold=self.threshold,
-                           console=self.console_info(), pause=_yield_interpreter, chunk=_CHUNK)
+        st = build_state(s.snapshot(), s.status(), s.now_ns(), threshold=self.threshold,
+                         console=self.console_info(), pause=_yield_interpreter, chunk=_CHUNK)
+        if self.links:
+            for p in st.get("participants", ()):
+                p["link"] = self.links.get(p.get("id"))
+            st["web"] = self.web_info() if self.web_info is not None else {}
+        return st
 
     def state_text(self) -> str:
         """The state as JSON text, serialized in pieces of ``_CHUNK`` participants with the

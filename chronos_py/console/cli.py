@@ -33,10 +33,12 @@ def check_console_args(args) -> tuple[str, int] | None:
     return parse_hostport(args.console) if args.console else (DEFAULT_HOST, DEFAULT_PORT)
 
 
-def open_console(args, coord, desk=None, secrets=None, *, stream=None, err=None) -> ConsoleServer | None:
+def open_console(args, coord, desk=None, secrets=None, *, stream=None, err=None,
+                 **server_kw) -> ConsoleServer | None:
     """Start the console over ``coord`` (and ``desk``), print its ``CONSOLE`` line on ``stream``
     (stdout) and a non-loopback warning on ``err`` (stderr); None with --no-console.
-    ``secrets``: the loaded Secrets (its ``console.token``, if any)."""
+    ``secrets``: the loaded Secrets (its ``console.token``, if any); ``server_kw`` go to
+    :class:`ConsoleServer` (e.g. the participant pages' ``routes``)."""
     where = check_console_args(args)
     if where is None:
         return None
@@ -45,7 +47,7 @@ def open_console(args, coord, desk=None, secrets=None, *, stream=None, err=None)
     host, port = where
     ports = [port] if args.console else [port, *FALLBACK_PORTS]
     for i, p in enumerate(ports):
-        console = ConsoleServer.for_session(coord, desk, host=host, port=p, token=token)
+        console = ConsoleServer.for_session(coord, desk, host=host, port=p, token=token, **server_kw)
         try:
             console.start()
         except OSError:

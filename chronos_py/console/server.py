@@ -85,8 +85,11 @@ class ConsoleServer:
 
     def __init__(self, *, snapshot: Callable[[], Any], status: Callable[[], Any] | None = None,
                  desk: Any = None, now_ns: Callable[[], int], host: str = DEFAULT_HOST,
-                 port: int = DEFAULT_PORT, token: str | None = None, ping_s: float = 5.0, **hub_kw):
+                 port: int = DEFAULT_PORT, token: str | None = None, ping_s: float = 5.0,
+                 routes: list | None = None, max_connections: int = 64, **hub_kw):
         self.host, self.port = host, int(port)
+        self.routes = list(routes or [])  # more routes on the same server (the participant pages)
+        self.max_connections = int(max_connections)
         self.token = token or new_token()
         if status is None:
             status = (lambda: desk.status()) if desk is not None else (lambda: None)
@@ -152,10 +155,12 @@ class ConsoleServer:
         sock.setblocking(False)
         self._sock = sock
         self.port = sock.getsockname()[1]
-        config = uvicorn.Config(build_app(self.hub), log_level="warning", access_log=False,
+        app = build_app(self.hub)
+        app.router.routes.extend(self.routes)
+        config = uvicorn.Config(app, log_level="warning", access_log=False,
                                 lifespan="off", ws=_WSProtocol, http="h11",
                                 ws_ping_interval=self.ping_s, ws_ping_timeout=self.ping_s,
-                                ws_max_size=65536, limit_concurrency=64, timeout_keep_alive=5,
+                                ws_max_size=65536, limit_concurrency=self.max_connections, timeout_keep_alive=5,
                                 timeout_graceful_shutdown=1)
         self._server = uvicorn.Server(config)
         started = threading.Event()

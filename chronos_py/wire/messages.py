@@ -34,7 +34,8 @@ Version = Annotated[Literal[1], Field(description="protocol version")]
 
 TrialState = Literal["waiting", "countdown", "trial", "rest", "questionnaire", "end"]
 TRIAL_STATES: tuple[str, ...] = ("waiting", "countdown", "trial", "rest", "questionnaire", "end")
-Device = Literal["mouse", "keyboard", "leap", "file", "synthetic", "other"]
+# "browser-mouse" / "browser-touch": a participant in a web browser, through the server's bridge
+Device = Literal["mouse", "keyboard", "leap", "file", "synthetic", "browser-mouse", "browser-touch", "other"]
 
 
 class WireModel(BaseModel):

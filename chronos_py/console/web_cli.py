@@ -1,0 +1,71 @@
+"""chronos-server's browser-participant options (``--web``, ``--web-url``) and their start.
+
+``--web`` adds the participant pages to the console's server (same host and port; it needs the
+console) and prints one ``PARTICIPANT <pid> <url>`` line per participant after the ``CONSOLE``
+line; the console shows the same links. The bridge joins the server's router as a Zenoh client;
+with ``--secrets`` it logs in with the account acting for the whole roster (a ``multi`` account)
+and the link tokens are derived from the participants' accounts.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from chronos_py.console.bridge import Bridge
+from chronos_py.console.participant import Links, ParticipantWeb
+
+
+def add_web_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("browser participants (docs/online.md)")
+    g.add_argument("--web", action="store_true",
+                   help="serve the participant pages /p/<pid> on the console's address and print a "
+                        "link per participant")
+    g.add_argument("--web-url", default=None, metavar="URL",
+                   help="the address participants use in the printed links (e.g. https://study.example.org "
+                        "behind a TLS reverse proxy; default the console's own address)")
+
+
+def check_web_args(args) -> None:
+    if getattr(args, "web", False) and args.no_console:
+        raise ValueError("--web serves the participant pages on the console's server: drop --no-console")
+    if getattr(args, "web_url", None) and not args.web:
+        raise ValueError("--web-url needs --web")
+
+
+def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
+             expired=lambda: False) -> ParticipantWeb | None:
+    """The participant side (links + bridge, opened) for ``--web``; None without it."""
+    if not getattr(args, "web", False):
+        return None
+    from chronos_py.security import apply_client_auth
+    from chronos_py.wire.zconfig import make_config
+
+    account = secrets.for_participants(sorted(roster)) if secrets is not None and secrets.participants else None
+
+    def config():
+        return apply_client_auth(make_config("client", connect=[endpoint], multicast_scouting=False), account)
+
+    links = Links(roster, session, secrets if secrets is not None and secrets.participants else None,
+                  base_url=args.web_url or "")
+    bridge = Bridge(session, config, now_ns).open()
+    return ParticipantWeb(links, bridge, expired=expired)
+
+
+def console_kw(web: ParticipantWeb | None) -> dict:
+    """Keywords for the console's server: the pages' routes and room for their connections."""
+    if web is None:
+        return {}
+    return {"routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster)}
+
+
+def announce(web: ParticipantWeb | None, console, stream=None) -> None:
+    """Hand the links to the console and print them."""
+    if web is None or console is None:
+        return
+    stream = stream or sys.stdout
+    console.hub.links = {pid: web.links.path(pid) for pid in web.links.roster}
+    console.hub.web_info = web.info
+    base = console.url.split("/?")[0]
+    for pid in web.links.roster:
+        print(f"PARTICIPANT {pid} {web.links.url(pid, base)}", file=stream, flush=True)
