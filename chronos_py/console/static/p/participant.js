@@ -6,7 +6,7 @@
 // in integer nanoseconds; the server measures its offset and the round trip via ping / pong.
 "use strict";
 (function () {
-  const PERIOD_MS = 25, MAX_CATCHUP = 8, POLL_MS = 4, STALE_MS = 2500, RESEND_MS = 500, RETRY_MS = 1000;
+  const PERIOD_MS = 25, MAX_CATCHUP = 20, POLL_MS = 4, STALE_MS = 2500, RESEND_MS = 500, RETRY_MS = 1000;
   const X_LIMIT = 5;
   const C = {
     background: "#f4f4f0", bar: "#282c34", barText: "#ebebeb", text: "#1e1e1e", muted: "#6e6e6e",
