@@ -51,8 +51,6 @@ class PageLink:
         self.instance = secrets.randbelow(2**53 - 2) + 1
         self.outbox: deque[str] = deque(maxlen=OUTBOX)
         self.wake = asyncio.Event()
-        self._woken = False
-        self._wlock = threading.Lock()
         self.pings: OrderedDict[int, int] = OrderedDict()
         self.accepted_once = False
         self._decls: list = []
@@ -88,19 +86,7 @@ class PageLink:
     # ------------------------------------------------------------------ to the page (any thread)
     def push(self, frame: str) -> None:
         self.outbox.append(frame)
-        with self._wlock:
-            if self._woken:
-                return
-            self._woken = True
-        try:
-            self.loop.call_soon_threadsafe(self._set)
-        except RuntimeError:  # the loop is closed: the page is gone
-            pass
-
-    def _set(self) -> None:
-        with self._wlock:
-            self._woken = False
-        self.wake.set()
+        self.bridge.wake(self)
 
     def _on_view(self, sample) -> None:
         self.push('{"t":"v","m":' + sample.payload.to_bytes().decode("utf-8", "replace") + "}")
@@ -189,6 +175,27 @@ class Bridge:
         self._lock = threading.Lock()
         self._ctrl_sub = None
         self.server_errors: Counter[str] = Counter()
+        # pages with new frames; one call into the event loop wakes them all (a tick's views
+        # for every page arrive together, so this is about one wake-up per tick, not per page)
+        self._due: set[PageLink] = set()
+        self._due_lock = threading.Lock()
+
+    def wake(self, link: PageLink) -> None:
+        """Wake ``link``'s sender in the event loop (any thread)."""
+        with self._due_lock:
+            first = not self._due
+            self._due.add(link)
+        if first:
+            try:
+                link.loop.call_soon_threadsafe(self._wake_due)
+            except RuntimeError:  # the loop is closed: the pages are gone
+                pass
+
+    def _wake_due(self) -> None:
+        with self._due_lock:
+            due, self._due = self._due, set()
+        for link in due:
+            link.wake.set()
 
     def open(self) -> "Bridge":
         self.z = zenoh.open(self._config_factory())

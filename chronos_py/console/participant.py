@@ -18,8 +18,8 @@ is over (``expired``).
 
 From the page (JSON text frames): ``{"t":"hand","participant","seq","client_time_ns","x","device"}``
 at 40 Hz, ``{"t":"answer","participant","question_id","choice","client_time_ns"}`` and
-``{"t":"pong","seq","rx","tx"}``. Each is validated with the wire's own models (the server then
-validates it again as from any client). Rejected, counted per kind and logged once per kind:
+``{"t":"pong","seq","rx","tx"}``. Each is validated with the wire's own models, with the wire codec's
+fault kinds (the server then validates it again as from any client). Rejected, counted per kind and logged once per kind:
 ``oversized`` (> :data:`MAX_FRAME` bytes), ``binary_frame``, ``malformed_json``, ``flood``
 (beyond the rate buckets), ``wrong_participant`` (not the link's), ``unknown_type``,
 ``unknown_ping``, ``bad_device`` and the wire decode kinds. None of it reaches the tick: the
@@ -45,7 +45,9 @@ from starlette.websockets import WebSocket, WebSocketDisconnect
 
 from chronos_py.console.app import RateLimiter
 from chronos_py.console.bridge import Bridge, PageLink
-from chronos_py.wire.codec import WireError, decode
+from pydantic import ValidationError
+
+from chronos_py.wire.codec import _classify, _describe
 from chronos_py.wire.messages import HandSample, QuestionnaireAnswer
 
 log = logging.getLogger("chronos.web")
@@ -55,7 +57,6 @@ DEVICES = ("browser-mouse", "browser-touch")
 #: per page: all frames, and hand samples (40 Hz plus a catch-up burst after a stalled tab)
 MSG_RATE_HZ, MSG_BURST = 120.0, 120.0
 HAND_RATE_HZ, HAND_BURST = 48.0, 40.0
-SEND_TIMEOUT_S = 5.0
 REFUSALS = ("unknown_participant", "wrong_token", "taken", "expired")
 _FILES = {"participant.js": "text/javascript; charset=utf-8", "participant.css": "text/css; charset=utf-8"}
 _HEADERS = {"Cache-Control": "no-store", "X-Content-Type-Options": "nosniff", "Referrer-Policy": "no-referrer",
@@ -207,14 +208,11 @@ class ParticipantWeb:
         while True:
             await link.wake.wait()
             link.wake.clear()
+            # no timeout per send (a task per frame): a page that stops reading misses the
+            # server's keepalive pings and is dropped by them; its outbox is bounded meanwhile
             while link.outbox:
-                frame = link.outbox.popleft()
                 try:
-                    await asyncio.wait_for(ws.send_text(frame), timeout=SEND_TIMEOUT_S)
-                except (asyncio.TimeoutError, TimeoutError):
-                    log.warning("web: dropped participant %d's page: it did not read for %.0f s",
-                                link.pid, SEND_TIMEOUT_S)
-                    return
+                    await ws.send_text(link.outbox.popleft())
                 except Exception:  # noqa: BLE001 - gone
                     return
 
@@ -255,7 +253,7 @@ class ParticipantWeb:
 
     def _forward(self, link: PageLink, d: dict, hands: RateLimiter) -> tuple[str | None, str]:
         t = d.pop("t", None)
-        pid, where = link.pid, f"/p/{link.pid}/ws"
+        pid, where = link.pid, f"participant {link.pid}'s page"
         try:
             if t == "pong":
                 seq, rx, tx = d.get("seq"), d.get("rx"), d.get("tx")
@@ -280,12 +278,12 @@ class ParticipantWeb:
                     return "bad_device", f"device {d.get('device')!r} (one of {', '.join(DEVICES)})"
                 d.setdefault("device", link.device)
                 d["instance"], d["v"] = link.instance, 1
-                link.send_hand(decode(json.dumps(d), HandSample, where=where))
+                link.send_hand(HandSample.model_validate(d))
             else:
                 d["v"] = 1
-                link.send_answer(decode(json.dumps(d), QuestionnaireAnswer, where=where))
-        except WireError as e:
-            return e.kind, e.detail
+                link.send_answer(QuestionnaireAnswer.model_validate(d))
+        except ValidationError as e:  # the wire codec's kinds and wording
+            return _classify(e), f"{where}: {_describe(e)}"
         except (TypeError, ValueError) as e:  # e.g. a number JSON cannot hold
             return "invalid", str(e)[:200]
         return None, ""

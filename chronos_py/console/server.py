@@ -86,10 +86,11 @@ class ConsoleServer:
     def __init__(self, *, snapshot: Callable[[], Any], status: Callable[[], Any] | None = None,
                  desk: Any = None, now_ns: Callable[[], int], host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT, token: str | None = None, ping_s: float = 5.0,
-                 routes: list | None = None, max_connections: int = 64, **hub_kw):
+                 routes: list | None = None, max_connections: int = 64, ws_deflate: bool = True, **hub_kw):
         self.host, self.port = host, int(port)
         self.routes = list(routes or [])  # more routes on the same server (the participant pages)
         self.max_connections = int(max_connections)
+        self.ws_deflate = bool(ws_deflate)  # per-message deflate (off: small frames at 40 Hz)
         self.token = token or new_token()
         if status is None:
             status = (lambda: desk.status()) if desk is not None else (lambda: None)
@@ -160,7 +161,7 @@ class ConsoleServer:
         config = uvicorn.Config(app, log_level="warning", access_log=False,
                                 lifespan="off", ws=_WSProtocol, http="h11",
                                 ws_ping_interval=self.ping_s, ws_ping_timeout=self.ping_s,
-                                ws_max_size=65536, limit_concurrency=self.max_connections, timeout_keep_alive=5,
+                                ws_max_size=65536, ws_per_message_deflate=self.ws_deflate, limit_concurrency=self.max_connections, timeout_keep_alive=5,
                                 timeout_graceful_shutdown=1)
         self._server = uvicorn.Server(config)
         started = threading.Event()

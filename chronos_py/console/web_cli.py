@@ -56,7 +56,9 @@ def console_kw(web: ParticipantWeb | None) -> dict:
     """Keywords for the console's server: the pages' routes and room for their connections."""
     if web is None:
         return {}
-    return {"routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster)}
+    # no per-message deflate: compressing 40 small frames a second per page costs more CPU than
+    # the bandwidth it saves
+    return {"routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster), "ws_deflate": False}
 
 
 def announce(web: ParticipantWeb | None, console, stream=None) -> None:

@@ -1,0 +1,225 @@
+"""python benchmarks/bench_browser.py --sizes 25 50 100 --seconds 8 --repeats 2
+
+What does a browser participant cost the server, against a native Zenoh client? For each group
+size N, one coordinator runs a ring trial with the CA avatar at 40 Hz and the console's web server
+with the participant pages and their bridge (as ``chronos-server --web`` runs them). Measurement
+windows alternate between N native clients (bench_capacity's light Zenoh publishers in other
+processes: sine positions at 40 Hz, views received undecoded) and N emulated browsers (one other
+process holding N WebSockets on the participants' links: hand frames at 40 Hz on a fixed grid,
+pings answered, views received undecoded), ``--repeats`` times each, interleaved. Per window:
+ticks, missed deadlines, the tick's processing p99, the server process's CPU (all its threads:
+tick, Zenoh, bridge) per participant, and the samples per second the server counted per
+participant (its own snapshot, min over participants). The largest N with 0 missed deadlines and
+every participant at 40 Hz (>= 39.2/s) is the capacity; the CPU ratio browser / native is the
+bridge's cost in the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+SESSION = "cap"
+
+
+def browsers_main(spec_file: str, seconds: float) -> None:
+    """Emulated browsers: one WebSocket per link of ``spec_file`` ({pid: ws url}) for ``seconds``."""
+    import math
+
+    from websockets.asyncio.client import connect
+
+    links = {int(k): v for k, v in json.loads(Path(spec_file).read_text()).items()}
+
+    async def main():
+        conns = {}
+        for pid, url in links.items():
+            conns[pid] = await connect(url, open_timeout=20, max_size=2**20, proxy=None, compression=None)
+        got = {pid: 0 for pid in links}
+
+        async def reader(pid, ws):
+            async for frame in ws:
+                got[pid] += 1
+                if frame.startswith('{"t":"ping"'):
+                    t = time.monotonic_ns()
+                    await ws.send('{"t":"pong","seq":%d,"rx":%d,"tx":%d}' % (json.loads(frame)["seq"], t, t))
+
+        readers = [asyncio.ensure_future(reader(p, w)) for p, w in conns.items()]
+        period, t0, k = 25_000_000, time.monotonic_ns(), 0
+        while time.monotonic_ns() - t0 < seconds * 1e9:
+            d = t0 + k * period
+            now = time.monotonic_ns()
+            if d > now:
+                await asyncio.sleep((d - now) / 1e9)
+            for pid, ws in conns.items():
+                x = 3.0 * math.cos(0.1 * k + pid)
+                await ws.send('{"t":"hand","participant":%d,"seq":%d,"client_time_ns":%d,"x":%.5f}'
+                              % (pid, k, d, x))
+            k += 1
+        for ws in conns.values():
+            await ws.close()
+        for r in readers:
+            r.cancel()
+        print(json.dumps({"frames_per_s": min(got.values()) / seconds}), flush=True)
+
+    asyncio.run(main())
+
+
+def _wait_present(coord, pids, timeout=40.0) -> int:
+    t_end = time.monotonic() + timeout
+    while coord.present() != set(pids) and time.monotonic() < t_end:
+        time.sleep(0.1)
+    return len(coord.present())
+
+
+def _wait_absent(coord, timeout=20.0) -> None:
+    t_end = time.monotonic() + timeout
+    while coord.present() and time.monotonic() < t_end:
+        time.sleep(0.1)
+
+
+def window(coord, pids, seconds: float, mode: str, port: int, spec: Path) -> dict:
+    procs = []
+    if mode == "native":
+        for lo in range(pids[0], pids[-1] + 1, 50):
+            hi = min(pids[-1], lo + 49)
+            procs.append(subprocess.Popen([sys.executable, str(HERE / "bench_capacity.py"), "--loadgen",
+                                           str(port), str(lo), str(hi), str(seconds + 8)]))
+    else:
+        procs.append(subprocess.Popen([sys.executable, __file__, "--browsers", str(spec), str(seconds + 8)],
+                                      stdout=subprocess.PIPE, text=True))
+    present = _wait_present(coord, pids)
+    time.sleep(2.0)  # samples flowing, rates settled
+    m0, k0 = coord.pacer.missed, coord.tick
+    coord.pacer.lateness.clear()
+    coord.proc_ns.clear()
+    c0, w0 = time.process_time(), time.monotonic()
+    rates = []
+    t_end = w0 + seconds
+    while time.monotonic() < t_end:
+        time.sleep(0.5)
+        snap = coord.latest_snapshot
+        if snap is not None and time.monotonic() > w0 + 2.0:  # the 2 s rate window inside this window
+            rates.append(min((p.samples_hz or 0.0) for p in snap.participants if p.pid in set(pids)))
+    cpu, wall = time.process_time() - c0, time.monotonic() - w0
+    pr = np.asarray(coord.proc_ns, float)
+    out = {"mode": mode, "present": present, "ticks": coord.tick - k0, "missed": coord.pacer.missed - m0,
+           "proc_p99_ms": float(np.percentile(pr, 99)) / 1e6 if pr.size else None,
+           "cpu_pct": 100.0 * cpu / wall, "cpu_ms_per_participant_s": 1000.0 * cpu / wall / len(pids),
+           "samples_hz_min": float(min(rates)) if rates else None}
+    for p in procs:
+        try:
+            txt, _ = p.communicate(timeout=seconds + 40)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            txt, _ = p.communicate()
+        if mode == "browser" and txt:
+            out["frames_per_s_min"] = json.loads(txt.strip().splitlines()[-1])["frames_per_s"]
+    _wait_absent(coord)
+    return out
+
+
+def run_size(n: int, seconds: float, repeats: int, policy: str) -> dict:
+    from chronos_py.console import ConsoleServer
+    from chronos_py.console.bridge import Bridge
+    from chronos_py.console.participant import Links, ParticipantWeb
+    from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
+    from chronos_py.wire.zconfig import free_tcp_port, make_config
+
+    port = free_tcp_port()
+    cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False)
+    pids = list(range(1, n + 1))
+    coord = Coordinator(session=SESSION, zenoh_config=cfg, roster=set(pids), record_views=False)
+    coord.preload_policy(policy)
+    res = {"n": n, "windows": []}
+    with coord, tempfile.TemporaryDirectory() as tmp:
+        coord.apply_trial(TrialSpec(participants=tuple(pids), graph="ring", trial_index=0,
+                                    avatar=AvatarSpec(kind="ca", policy=policy)))
+        coord.set_state("trial", 0)
+        links = Links(pids, SESSION)
+        bridge = Bridge(SESSION, lambda: make_config("client", [], [f"tcp/127.0.0.1:{port}"],
+                                                     multicast_scouting=False), coord.now_ns).open()
+        web = ParticipantWeb(links, bridge)
+        try:
+            with ConsoleServer(snapshot=lambda: coord.latest_snapshot, now_ns=coord.now_ns, port=0,
+                               routes=web.routes(), max_connections=64 + 2 * n, ws_deflate=False) as console:
+                spec = Path(tmp) / "links.json"
+                spec.write_text(json.dumps({p: f"ws://127.0.0.1:{console.port}/p/{p}/ws?token={links.tokens[p]}"
+                                            for p in pids}))
+                for _ in range(repeats):
+                    for mode in ("native", "browser"):
+                        res["windows"].append(window(coord, pids, seconds, mode, port, spec))
+                res["web"] = web.info()
+        finally:
+            bridge.close()
+    return res
+
+
+def summarize(res: dict) -> list[dict]:
+    rows = []
+    for mode in ("native", "browser"):
+        ws = [w for w in res["windows"] if w["mode"] == mode]
+        hz = [w["samples_hz_min"] for w in ws if w["samples_hz_min"] is not None]
+        rows.append({"n": res["n"], "mode": mode, "present": min(w["present"] for w in ws),
+                     "ticks": sum(w["ticks"] for w in ws), "missed": sum(w["missed"] for w in ws),
+                     "proc_p99_ms": float(np.median([w["proc_p99_ms"] for w in ws])),
+                     "cpu_pct": float(np.median([w["cpu_pct"] for w in ws])),
+                     "cpu_ms_pp": float(np.median([w["cpu_ms_per_participant_s"] for w in ws])),
+                     "hz_min": min(hz) if hz else None})
+    return rows
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
+    ap.add_argument("--sizes", nargs="+", type=int, default=[25, 50, 100])
+    ap.add_argument("--seconds", type=float, default=8.0, help="per measurement window")
+    ap.add_argument("--repeats", type=int, default=2, help="windows per mode, interleaved")
+    ap.add_argument("--policy", default=None)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--browsers", nargs=2, default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.browsers:
+        browsers_main(args.browsers[0], float(args.browsers[1]))
+        return 0
+    sys.path.insert(0, str(HERE))
+    from bench_capacity import resolve_policy
+
+    with tempfile.TemporaryDirectory() as tmp:
+        policy = resolve_policy(args.policy, Path(tmp))
+        results = [run_size(n, args.seconds, args.repeats, policy) for n in args.sizes]
+    rows = [r for res in results for r in summarize(res)]
+    if args.json:
+        print(json.dumps({"results": results, "rows": rows}, indent=1))
+    print(f"load average (1 min) at the end: {os.getloadavg()[0]:.2f}; windows of {args.seconds:g} s, "
+          f"{args.repeats} per mode, interleaved; {os.cpu_count()} cores")
+    print(f"{'n':>4} {'clients':>8} {'present':>7} {'ticks':>6} {'missed':>6} {'proc p99':>9} "
+          f"{'server CPU':>10} {'CPU/part.':>10} {'min Hz':>7}")
+    for r in rows:
+        hz = "-" if r["hz_min"] is None else f"{r['hz_min']:.1f}"
+        print(f"{r['n']:>4} {r['mode']:>8} {r['present']:>7} {r['ticks']:>6} {r['missed']:>6} "
+              f"{r['proc_p99_ms']:>8.3f}m {r['cpu_pct']:>9.1f}% {r['cpu_ms_pp']:>8.2f}ms {hz:>7}")
+    held = 0
+    for n in args.sizes:
+        nat, brw = [r for r in rows if r["n"] == n]
+        ok = brw["missed"] == 0 and brw["present"] == n and (brw["hz_min"] or 0) >= 39.2
+        held = max(held, n if ok else 0)
+        print(f"n={n}: server CPU browser / native = {brw['cpu_pct'] / nat['cpu_pct']:.2f} "
+              f"({brw['cpu_pct']:.1f} % / {nat['cpu_pct']:.1f} % of a core); the bridge's cost "
+              f"{(brw['cpu_ms_pp'] - nat['cpu_ms_pp']):.2f} ms of CPU per participant per second; "
+              f"tick p99 ratio {brw['proc_p99_ms'] / nat['proc_p99_ms']:.2f}; "
+              f"browsers held at 40 Hz with 0 missed: {'yes' if ok else 'no'}")
+    print(f"largest number of browser participants held at 40 Hz with 0 missed deadlines: {held}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
