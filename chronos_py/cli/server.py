@@ -466,7 +466,7 @@ def _main(argv: list[str] | None) -> int:
             web = web_cli.open_web(args, session=session, roster=roster, endpoint=endpoint,
                                    now_ns=coord.now_ns, secrets=security.secrets,
                                    expired=lambda: run.desk.status().state in ("finished", "aborted"))
-            console = open_console(args, coord, run.desk, security.secrets, **web_cli.console_kw(web))
+            console = open_console(args, coord, run.desk, security.secrets, **web_cli.console_kw(web, args))
             web_cli.announce(web, console)
             started = True
             summary = run.run(stop)

@@ -86,11 +86,13 @@ class ConsoleServer:
     def __init__(self, *, snapshot: Callable[[], Any], status: Callable[[], Any] | None = None,
                  desk: Any = None, now_ns: Callable[[], int], host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT, token: str | None = None, ping_s: float = 5.0,
-                 routes: list | None = None, max_connections: int = 64, ws_deflate: bool = True, **hub_kw):
+                 routes: list | None = None, max_connections: int = 64, ws_deflate: bool = True,
+                 tls: tuple[str, str] | None = None, **hub_kw):
         self.host, self.port = host, int(port)
         self.routes = list(routes or [])  # more routes on the same server (the participant pages)
         self.max_connections = int(max_connections)
         self.ws_deflate = bool(ws_deflate)  # per-message deflate (off: small frames at 40 Hz)
+        self.tls = tls  # (certificate file, key file): serve https / wss with uvicorn's TLS
         self.token = token or new_token()
         if status is None:
             status = (lambda: desk.status()) if desk is not None else (lambda: None)
@@ -114,7 +116,7 @@ class ConsoleServer:
     @property
     def url(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
-        return f"http://{host}:{self.port}/?token={self.token}"
+        return f"{'https' if self.tls else 'http'}://{host}:{self.port}/?token={self.token}"
 
     @property
     def loopback(self) -> bool:
@@ -129,8 +131,8 @@ class ConsoleServer:
         if self.loopback:
             return None
         return (f"WARNING: the console listens on {self.host}, not loopback: anyone who can reach "
-                "this address and has the token can steer the session (the token travels "
-                "unencrypted over plain HTTP)")
+                "this address and has the token can steer the session"
+                + ("" if self.tls else " (the token travels unencrypted over plain HTTP)"))
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "ConsoleServer":
@@ -162,7 +164,8 @@ class ConsoleServer:
                                 lifespan="off", ws=_WSProtocol, http="h11",
                                 ws_ping_interval=self.ping_s, ws_ping_timeout=self.ping_s,
                                 ws_max_size=65536, ws_per_message_deflate=self.ws_deflate, limit_concurrency=self.max_connections, timeout_keep_alive=5,
-                                timeout_graceful_shutdown=1)
+                                timeout_graceful_shutdown=1,
+                                **({"ssl_certfile": self.tls[0], "ssl_keyfile": self.tls[1]} if self.tls else {}))
         self._server = uvicorn.Server(config)
         started = threading.Event()
         self._thread = threading.Thread(target=self._run, args=(started,), name="chronos-console",

@@ -24,6 +24,10 @@ def add_web_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--web-url", default=None, metavar="URL",
                    help="the address participants use in the printed links (e.g. https://study.example.org "
                         "behind a TLS reverse proxy; default the console's own address)")
+    g.add_argument("--tls-cert", default=None, metavar="PEM",
+                   help="serve the console and the pages over https / wss with this certificate "
+                        "(uvicorn's TLS; with --tls-key)")
+    g.add_argument("--tls-key", default=None, metavar="PEM", help="the certificate's private key")
 
 
 def check_web_args(args) -> None:
@@ -31,6 +35,14 @@ def check_web_args(args) -> None:
         raise ValueError("--web serves the participant pages on the console's server: drop --no-console")
     if getattr(args, "web_url", None) and not args.web:
         raise ValueError("--web-url needs --web")
+    if bool(getattr(args, "tls_cert", None)) != bool(getattr(args, "tls_key", None)):
+        raise ValueError("--tls-cert and --tls-key go together")
+    for f in (getattr(args, "tls_cert", None), getattr(args, "tls_key", None)):
+        if f:
+            try:
+                open(f, "rb").close()
+            except OSError as e:
+                raise ValueError(f"TLS file {f}: {e.strerror}") from None
 
 
 def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
@@ -52,13 +64,15 @@ def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
     return ParticipantWeb(links, bridge, expired=expired)
 
 
-def console_kw(web: ParticipantWeb | None) -> dict:
-    """Keywords for the console's server: the pages' routes and room for their connections."""
+def console_kw(web: ParticipantWeb | None, args=None) -> dict:
+    """Keywords for the console's server: the pages' routes and room for their connections, and
+    uvicorn's TLS with --tls-cert / --tls-key."""
+    kw = {"tls": (args.tls_cert, args.tls_key)} if args is not None and getattr(args, "tls_cert", None) else {}
     if web is None:
-        return {}
+        return kw
     # no per-message deflate: compressing 40 small frames a second per page costs more CPU than
     # the bandwidth it saves
-    return {"routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster), "ws_deflate": False}
+    return {**kw, "routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster), "ws_deflate": False}
 
 
 def announce(web: ParticipantWeb | None, console, stream=None) -> None:

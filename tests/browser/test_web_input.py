@@ -133,3 +133,28 @@ def test_secrets_file_gives_the_links(tmp_path):
             stop(proc)
     assert tokens[0] == tokens[1] == expected
     assert yaml.safe_load(secrets.read_text())["console"]["token"] not in tokens[0].values()
+
+
+def test_tls_serves_https_and_wss(tmp_path):
+    import shutil
+    import ssl
+
+    openssl = shutil.which("openssl")
+    assert openssl, "this test makes a self-signed certificate with openssl (apt-get install -y openssl)"
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run([openssl, "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", str(key), "-out",
+                    str(cert), "-days", "1", "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1"],
+                   check=True, capture_output=True)
+    proc, console, links = start_server(["--participants", "2", "--synthetic", "2-2", "--duration", "3",
+                                         "--countdown", "0", "--tls-cert", str(cert), "--tls-key", str(key)], 2)
+    try:
+        assert console.startswith("https://127.0.0.1:") and links[1].startswith("https://127.0.0.1:")
+        ctx = ssl.create_default_context(cafile=str(cert))
+        url = links[1].replace("https://", "wss://").replace("?token=", "/ws?token=")
+        with connect(url, ssl=ctx, proxy=None) as ws:
+            assert _first(ws) == {"t": "hello", "participant": 1}
+        with pytest.raises(Exception):  # noqa: B017 - plain ws:// to a TLS port is refused
+            with connect(url.replace("wss://", "ws://"), proxy=None, open_timeout=3) as ws:
+                ws.recv(timeout=3)
+    finally:
+        stop(proc)
