@@ -81,6 +81,10 @@ def test_two_browsers_and_three_synthetic_humans_play_demo(tmp_path):
     try:
         with chromium() as browser:
             pages = {1: _open(browser, links[1]), 2: _open(browser, links[2])}
+            cpage = _open(browser, console)  # the console shows each participant's link
+            cpage.wait_for_selector("#participants a.plink >> nth=4", timeout=20000)
+            console_links = [a.get_attribute("href") for a in cpage.locator("#participants a.plink").all()]
+            cpage.close()
             t0 = time.monotonic()
             seen_rtt = {}
             while proc.poll() is None and time.monotonic() - t0 < 150:
@@ -114,6 +118,7 @@ def test_two_browsers_and_three_synthetic_humans_play_demo(tmp_path):
     assert proc.returncode == 0, err[-3000:]
     assert errors == {1: [], 2: []}
     assert states[1]["screen"] == "end" and states[2]["screen"] == "end", states
+    assert console_links == [links[p][links[p].index("/p/"):] for p in range(1, 6)]
     assert closed_at is not None and rejoined_at is not None
     assert lost_after < 1.0, f"presence lost {lost_after:.2f} s after the tab closed"
     for pid in (1, 2):

@@ -52,7 +52,7 @@
       const moving = p.present ? (p.moving ? '<span class="yes">yes</span>' : '<span class="no">no</span>') : "-";
       const ans = p.answered || "-";
       return '<tr data-pid="' + p.id + '" class="' + (p.present ? "present" : "absent") + '">' +
-        "<td>" + p.id + "</td>" +
+        "<td>" + p.id + (p.link ? ' <a class="plink" href="' + esc(p.link) + '" target="_blank" rel="noreferrer" title="the participant\'s link (--web)">link</a>' : "") + "</td>" +
         '<td class="' + (p.present ? "yes" : "no") + '">' + (p.present ? "present" : "absent") +
         (p.since_s !== null ? " <small>" + ago(p.since_s) + "</small>" : "") + "</td>" +
         "<td>" + esc(p.instance || "-") + (p.device ? " <small>" + esc(p.device) + "</small>" : "") + "</td>" +
