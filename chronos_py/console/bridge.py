@@ -13,7 +13,8 @@ are forwarded as the server wrote them, inside ``{"t":"v","m":...}`` (no decodin
 times are turned into durations here (``rem_ms``), because a JavaScript number cannot hold
 Unix-epoch nanoseconds exactly; the clock pings are forwarded by ``seq`` only and their
 ``server_time_ns`` echoed from here into the pong, so the server's round-trip and offset
-measurement spans the WebSocket and the browser's own clock.
+measurement spans the WebSocket and the browser's own clock. What the pages send is published
+from one sender thread, so that a put waiting for the interpreter does not hold the event loop.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
+import queue
 import secrets
 import threading
 from collections import Counter, OrderedDict, deque
@@ -136,12 +138,12 @@ class PageLink:
     # ------------------------------------------------------------------ from the page (event loop)
     def send_hand(self, msg: HandSample) -> None:
         if self._hand is not None:
-            self._hand.put(encode(msg))
+            self.bridge.put(self._hand, encode(msg))
             self.sent_hand += 1
 
     def send_answer(self, msg: QuestionnaireAnswer) -> None:
         if self._answer is not None:
-            self._answer.put(encode(msg))
+            self.bridge.put(self._answer, encode(msg))
             self.sent_answers += 1
 
     def pong(self, seq: int, rx_ns: int, tx_ns: int) -> ClockPong | None:
@@ -154,7 +156,7 @@ class PageLink:
 
     def send_pong(self, msg: ClockPong) -> None:
         if self._pong is not None:
-            self._pong.put(encode(msg))
+            self.bridge.put(self._pong, encode(msg))
             self.sent_pongs += 1
 
 
@@ -179,6 +181,9 @@ class Bridge:
         # for every page arrive together, so this is about one wake-up per tick, not per page)
         self._due: set[PageLink] = set()
         self._due_lock = threading.Lock()
+        self._tx: queue.SimpleQueue = queue.SimpleQueue()
+        self._tx_thread: threading.Thread | None = None
+        self.tx_errors = 0
 
     def wake(self, link: PageLink) -> None:
         """Wake ``link``'s sender in the event loop (any thread)."""
@@ -200,9 +205,30 @@ class Bridge:
     def open(self) -> "Bridge":
         self.z = zenoh.open(self._config_factory())
         self._ctrl_sub = self.z.declare_subscriber(keys.control(self.session), self._on_control)
+        self._tx_thread = threading.Thread(target=self._tx_run, name="chronos-web-tx", daemon=True)
+        self._tx_thread.start()
         return self
 
+    def put(self, publisher, payload: bytes) -> None:
+        """Publish from the bridge's sender thread: a put can wait for the interpreter behind the
+        tick and Zenoh's threads, and the event loop must go on turning the pages' frames over."""
+        self._tx.put((publisher, payload))
+
+    def _tx_run(self) -> None:
+        while True:
+            item = self._tx.get()
+            if item is None:
+                return
+            try:
+                item[0].put(item[1])
+            except Exception:  # noqa: BLE001 - undeclared meanwhile (the page left)
+                self.tx_errors += 1
+
     def close(self) -> None:
+        if self._tx_thread is not None:
+            self._tx.put(None)
+            self._tx_thread.join(5.0)
+            self._tx_thread = None
         with self._lock:
             pages, self.pages = list(self.pages.values()), {}
         for p in pages:
