@@ -128,14 +128,17 @@ def test_two_browsers_and_three_synthetic_humans_play_demo(tmp_path):
     files = sorted(rec.rglob("*.mcap"))
     assert files, list(rec.rglob("*"))
     hands, devices = defaultdict(lambda: defaultdict(list)), defaultdict(set)
-    answers, presence = defaultdict(list), []
+    answers, prompts, presence = defaultdict(list), defaultdict(set), []
     for f in files:
-        for topic, log_ns, m in iter_messages(f, topics=[keys.TOPIC_HAND, keys.TOPIC_ANSWER, keys.TOPIC_PRESENCE]):
+        for topic, log_ns, m in iter_messages(f, topics=[keys.TOPIC_HAND, keys.TOPIC_ANSWER, keys.TOPIC_PRESENCE,
+                                                                keys.TOPIC_PROMPT]):
             if topic == keys.TOPIC_HAND:
                 devices[m.participant].add(m.device)
                 hands[m.participant][m.instance].append((m.client_time_ns, log_ns))
             elif topic == keys.TOPIC_ANSWER:
                 answers[m.participant].append(m)
+            elif topic == keys.TOPIC_PROMPT:
+                prompts[m.participant].add(m.question_id)
             elif m.participant == 2:
                 presence.append(m.present)
     assert devices[1] == {"browser-mouse"} and devices[2] == {"browser-mouse"}
@@ -149,9 +152,10 @@ def test_two_browsers_and_three_synthetic_humans_play_demo(tmp_path):
             assert abs(client - 40.0) <= 0.8, (pid, client, states)  # +-2 %
             assert abs(server - 40.0) <= 0.8, (pid, server, states)
     assert max(len(s) for s in hands[2].values()) > 400
-    # five questionnaires (Solo has none); each browser answered (participant 2 may miss the one
-    # of the trial it rejoined during, which it plays as a late joiner)
-    assert len({a.question_id for a in answers[1]}) == 5
-    assert len({a.question_id for a in answers[2]}) >= 4
+    # every question put to a browser was answered (a participant replaced by the avatar in
+    # CA-RC / CA-RF rests and is not asked; participant 2 may miss the question of the trial it
+    # rejoined during, which it plays as a late joiner)
+    assert len(prompts[1]) >= 4 and {a.question_id for a in answers[1]} == prompts[1]
+    assert len(prompts[2] - {a.question_id for a in answers[2]}) <= 1 and len(answers[2]) >= 3
     assert all(a.choice == 0 for a in answers[1]) and all(a.choice == 1 for a in answers[2])
     assert presence[-3:] in ([True, False, True], [False, True, False])
