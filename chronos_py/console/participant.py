@@ -70,9 +70,10 @@ _MESSAGES = {
 }
 
 
-def link_token(password: str, session: str, pid: int) -> str:
-    """The link token of ``pid`` derived from its account's password (stable across runs)."""
-    mac = hmac.new(password.encode(), f"chronos-web-link/{session}/{pid}".encode(), hashlib.sha256)
+def link_token(password: str, pid: int) -> str:
+    """The link token of ``pid`` derived from its account's password: the same on every run with
+    the same secrets file, whatever the session id (unique per run by default)."""
+    mac = hmac.new(password.encode(), f"chronos-web-link/{pid}".encode(), hashlib.sha256)
     return mac.hexdigest()[:32]
 
 
@@ -82,12 +83,12 @@ class Links:
     use (e.g. ``https://study.example.org`` behind a reverse proxy)."""
 
     def __init__(self, roster, session: str, secrets=None, base_url: str = ""):
-        self.roster = sorted(int(p) for p in roster)
+        self.roster, self.session = sorted(int(p) for p in roster), session
         self.base_url = base_url.rstrip("/")
         self.tokens: dict[int, str] = {}
         for pid in self.roster:
             if secrets is not None:
-                self.tokens[pid] = link_token(secrets.for_participant(pid).password, session, pid)
+                self.tokens[pid] = link_token(secrets.for_participant(pid).password, pid)
             else:
                 self.tokens[pid] = _secrets.token_urlsafe(18)
 

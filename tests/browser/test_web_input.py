@@ -119,7 +119,7 @@ def test_secrets_file_gives_the_links(tmp_path):
     subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-2",
                     "--out", str(secrets)], check=True, capture_output=True)
     sec = load_secrets(secrets)
-    expected = {p: link_token(sec.for_participant(p).password, "default", p) for p in (1, 2)}
+    expected = {p: link_token(sec.for_participant(p).password, p) for p in (1, 2)}
     assert expected[1] != expected[2]
     tokens = []
     for _ in range(2):  # the same file, the same links on every run
