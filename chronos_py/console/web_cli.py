@@ -24,10 +24,10 @@ def add_web_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--web-url", default=None, metavar="URL",
                    help="the address participants use in the printed links (e.g. https://study.example.org "
                         "behind a TLS reverse proxy; default the console's own address)")
-    g.add_argument("--tls-cert", default=None, metavar="PEM",
+    g.add_argument("--web-tls-cert", default=None, metavar="PEM",
                    help="serve the console and the pages over https / wss with this certificate "
-                        "(uvicorn's TLS; with --tls-key)")
-    g.add_argument("--tls-key", default=None, metavar="PEM", help="the certificate's private key")
+                        "(uvicorn's TLS; with --web-tls-key)")
+    g.add_argument("--web-tls-key", default=None, metavar="PEM", help="the certificate's private key")
 
 
 def check_web_args(args) -> None:
@@ -35,9 +35,9 @@ def check_web_args(args) -> None:
         raise ValueError("--web serves the participant pages on the console's server: drop --no-console")
     if getattr(args, "web_url", None) and not args.web:
         raise ValueError("--web-url needs --web")
-    if bool(getattr(args, "tls_cert", None)) != bool(getattr(args, "tls_key", None)):
-        raise ValueError("--tls-cert and --tls-key go together")
-    for f in (getattr(args, "tls_cert", None), getattr(args, "tls_key", None)):
+    if bool(getattr(args, "web_tls_cert", None)) != bool(getattr(args, "web_tls_key", None)):
+        raise ValueError("--web-tls-cert and --web-tls-key go together")
+    for f in (getattr(args, "web_tls_cert", None), getattr(args, "web_tls_key", None)):
         if f:
             try:
                 open(f, "rb").close()
@@ -53,7 +53,13 @@ def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
     from chronos_py.security import apply_client_auth
     from chronos_py.wire.zconfig import make_config
 
-    account = secrets.for_participants(sorted(roster)) if secrets is not None and secrets.participants else None
+    account = None
+    if secrets is not None and secrets.participants:
+        try:
+            account = secrets.for_participants(sorted(roster))
+        except ValueError as e:
+            raise ValueError(f"--web logs the bridge in with one account acting for the whole roster: {e} "
+                             "(python -m chronos_py.security generate --with-synth writes one)") from None
 
     def config():
         return apply_client_auth(make_config("client", connect=[endpoint], multicast_scouting=False), account)
@@ -66,8 +72,8 @@ def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
 
 def console_kw(web: ParticipantWeb | None, args=None) -> dict:
     """Keywords for the console's server: the pages' routes and room for their connections, and
-    uvicorn's TLS with --tls-cert / --tls-key."""
-    kw = {"tls": (args.tls_cert, args.tls_key)} if args is not None and getattr(args, "tls_cert", None) else {}
+    uvicorn's TLS with --web-tls-cert / --web-tls-key."""
+    kw = {"tls": (args.web_tls_cert, args.web_tls_key)} if args is not None and getattr(args, "web_tls_cert", None) else {}
     if web is None:
         return kw
     # no per-message deflate: compressing 40 small frames a second per page costs more CPU than

@@ -116,7 +116,7 @@ def test_links_refusals_and_bad_input(tmp_path):
 
 def test_secrets_file_gives_the_links(tmp_path):
     secrets = tmp_path / "secrets.yaml"
-    subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-2",
+    subprocess.run([sys.executable, "-m", "chronos_py.security", "generate", "--participants", "1-2", "--with-synth",
                     "--out", str(secrets)], check=True, capture_output=True)
     sec = load_secrets(secrets)
     expected = {p: link_token(sec.for_participant(p).password, p) for p in (1, 2)}
@@ -146,7 +146,7 @@ def test_tls_serves_https_and_wss(tmp_path):
                     str(cert), "-days", "1", "-subj", "/CN=127.0.0.1", "-addext", "subjectAltName=IP:127.0.0.1"],
                    check=True, capture_output=True)
     proc, console, links = start_server(["--participants", "2", "--synthetic", "2-2", "--duration", "3",
-                                         "--countdown", "0", "--tls-cert", str(cert), "--tls-key", str(key)], 2)
+                                         "--countdown", "0", "--web-tls-cert", str(cert), "--web-tls-key", str(key)], 2)
     try:
         assert console.startswith("https://127.0.0.1:") and links[1].startswith("https://127.0.0.1:")
         ctx = ssl.create_default_context(cafile=str(cert))
