@@ -344,6 +344,7 @@ def _main(argv: list[str] | None) -> int:
             return 2
 
     from chronos_py.cli.lifecycle import address_in_use_error, in_use_message, listen_in_use
+    from chronos_py.console.server import ConsoleBindError
     taken = listen_in_use(listen)
     if taken:  # before anything is opened or written
         print(f"chronos-server: {in_use_message(taken)}", file=sys.stderr)
@@ -487,7 +488,10 @@ def _main(argv: list[str] | None) -> int:
     except Exception as e:  # noqa: BLE001 - a clear one-line error, then clean up
         if args.verbose:
             log.exception("fatal")
-        if not started and listen and address_in_use_error(e):  # taken since the check above
+        if isinstance(e, ConsoleBindError):
+            print(f"chronos-server: {e.strerror}", file=sys.stderr)
+            rc = 2
+        elif not started and listen and address_in_use_error(e):  # taken since the check above
             print(f"chronos-server: {in_use_message(', '.join(listen))}", file=sys.stderr)
             rc = 2
         else:

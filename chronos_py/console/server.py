@@ -59,6 +59,11 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+
+class ConsoleBindError(OSError):
+    """The console's address cannot be bound (taken, or not this machine's): a usage error that
+    names the console's address, not the session's Zenoh endpoint."""
+
 class _WSProtocol(WebSocketsSansIOProtocol):
     """uvicorn's WebSocket protocol, but a dropped connection is aborted: ``close()`` on a
     transport whose peer never reads would wait forever for the buffer to drain."""
@@ -153,7 +158,7 @@ class ConsoleServer:
             sock.listen(64)
         except OSError as e:
             sock.close()
-            raise OSError(e.errno, f"console: cannot listen on {self.host}:{self.port}: {e.strerror} "
+            raise ConsoleBindError(e.errno, f"console: cannot listen on {self.host}:{self.port}: {e.strerror} "
                                    "(--console HOST:PORT picks another address, --no-console turns it off)") from None
         sock.setblocking(False)
         self._sock = sock
