@@ -19,6 +19,8 @@ import time
 
 import numpy as np
 
+from chronos_py.core.controller import Capability, supports
+
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -48,7 +50,7 @@ def main() -> None:
 
     def timed(ctrl):
         ctrl.reset(1)
-        if hasattr(ctrl, "bind_coupling"):
+        if supports(ctrl, Capability.COUPLING):
             ctrl.bind_coupling(K)
         out = np.empty(steps)
         for k in range(steps):

@@ -7,7 +7,7 @@ on the trial's own network (the same humans, graph, avatar attachments, replaced
   Gaussian of std ``jitter_std`` (the estimate of :mod:`.coupling` unless given); each ball a
   human sees pulls with the estimated group coupling c (``normalization`` as in the estimate);
 * the avatar: the trial's controller (the CA from its recorded policy file via
-  ``chronos_py.policy.runtime.load_policy(path).make_controller()``, the naive avatar, or a fixed
+  ``chronos_py.policy.load_policy(path).make_controller()``, the naive avatar, or a fixed
   frequency), with its own Kuramoto term c_a / (number it observes) (``TrialConfig.coupling``,
   default 1.25, the deployed avatar's "degree" normalization), starting at theta_a = pi/2, omega_a = 0
   as the server's;
@@ -55,21 +55,23 @@ class Replication:
         return self.values[self.metric]
 
 
-_POLICIES: dict[str, object] = {}
+_POLICIES: dict[str, object] = {}  # name -> the loaded Policy
+_POLICY_ERRORS: dict[str, str] = {}  # name -> why it could not be loaded
 
 
 def _load_policy(name: str):
-    """The policy (cached per name), or the exception that prevented loading it (warned once)."""
-    if name not in _POLICIES:
+    """The policy (cached per name), or None when it cannot be loaded (the reason, warned once,
+    in ``_POLICY_ERRORS[name]``)."""
+    if name not in _POLICIES and name not in _POLICY_ERRORS:
         try:
-            from chronos_py.policy.runtime import load_policy
+            from chronos_py.policy import load_policy
 
             _POLICIES[name] = load_policy(name)
         except Exception as exc:  # noqa: BLE001 - no policy runtime / file: said once, go on
             log.warning("CA policy %r unavailable (%s: %s): CA trials are replicated with the naive "
                         "avatar instead", name, type(exc).__name__, exc)
-            _POLICIES[name] = exc
-    return _POLICIES[name]
+            _POLICY_ERRORS[name] = f"{type(exc).__name__}: {exc}"
+    return _POLICIES.get(name)
 
 
 def _controller(trial: TrialData, notes: list[str]):
@@ -77,10 +79,10 @@ def _controller(trial: TrialData, notes: list[str]):
     if kind == "ca":
         policy = trial.policy or DEFAULT_CA_POLICY
         pol = _load_policy(policy)
-        if not isinstance(pol, Exception):
+        if pol is not None:
             return pol.make_controller(), f"ca ({policy})"
-        notes.append(f"trial {trial.index}: CA policy {policy!r} unavailable ({type(pol).__name__}: "
-                     f"{pol}); replicated with the naive avatar instead")
+        notes.append(f"trial {trial.index}: CA policy {policy!r} unavailable ({_POLICY_ERRORS[policy]}); "
+                     f"replicated with the naive avatar instead")
         return NaiveController(), "naive (CA fallback)"
     if kind == "naive":
         coef = trial.config.get("naive_coefficient")
@@ -124,7 +126,7 @@ def replicate_trial(trial: TrialData, c: float, omega: dict[int, float], jitter_
     # jitter rescaled so the phase diffusion (sigma^2 dt per second) is the same
     jit = max(0.0, float(jitter_std)) if np.isfinite(jitter_std) else 0.0
     pol = _POLICIES.get(trial.policy or DEFAULT_CA_POLICY) if trial.avatar == "ca" else None
-    pol_dt = getattr(pol, "dt", None) if pol is not None and not isinstance(pol, Exception) else None
+    pol_dt = pol.dt if pol is not None else None
     if pol_dt and abs(pol_dt - sim_dt) > 1e-12:
         jit *= float(np.sqrt(sim_dt / pol_dt))
         sim_dt = float(pol_dt)

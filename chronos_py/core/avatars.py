@@ -1,9 +1,10 @@
 """Avatar controllers, policy-agnostic, vectorized over a batch of B groups.
 
-Every controller has explicit state, a ``reset(batch)`` and a ``step(theta, observed, dt)`` that
-takes the phases the avatar perceives (B, n) (avatar last), a boolean mask (n,) of the nodes it
-observes (CAController and NaiveController also take one mask per group, (B, n)), and returns
-its new frequency omega_a (B,) in rad/s. The caller integrates the phase.
+Every controller implements :class:`chronos_py.core.controller.AvatarController`: explicit state,
+a ``reset(batch)`` and a ``step(theta, observed, dt)`` that takes the phases the avatar perceives
+(B, n) (avatar last), a boolean mask (n,) of the nodes it observes (one mask per group, (B, n),
+for those that declare ``Capability.ROW_MASKS``), and returns its new frequency omega_a (B,) in
+rad/s. The caller integrates the phase.
 
 The CA (paper §4): xi = [arg q_a, 1 - |q_a|, omega_a] with q_a = mean_j e^{i(theta_a - theta_j)}
 over the observed humans; the action index argmax_a Q(xi) selects Delta omega from ``ACTIONS``;
@@ -14,11 +15,12 @@ The Q function is any callable (B, 3) float32 -> (B, 11): a TorchScript policy, 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar, Protocol, runtime_checkable
+from typing import Callable, ClassVar
 
 import numpy as np
 
 from .angles import wrap
+from .controller import Capability
 
 ACTIONS: np.ndarray = np.round(np.linspace(-0.5, 0.5, 11), 10)
 OMEGA_BOUNDS: tuple[float, float] = (-15.0, 15.0)
@@ -84,8 +86,7 @@ def greedy_actions(q_values: np.ndarray) -> np.ndarray:
 class FixedFrequencyController:
     """An avatar at a constant frequency ``omega`` (rad/s)."""
 
-    capabilities: ClassVar[frozenset[str]] = frozenset()
-
+    capabilities: ClassVar[frozenset[Capability]] = frozenset({Capability.ROW_MASKS})
     omega: float
     omega_a: np.ndarray = field(default_factory=lambda: np.zeros(1))
 
@@ -104,7 +105,7 @@ class NaiveController:
     25 ms step with pole_rate = 30 /s). The velocity is a finite difference of the observed phases.
     """
 
-    capabilities: ClassVar[frozenset[str]] = frozenset()
+    capabilities: ClassVar[frozenset[Capability]] = frozenset({Capability.ROW_MASKS})
 
     memory: float | None = None
     pole_rate: float = 30.0
@@ -143,7 +144,8 @@ class NaiveController:
 class CAController:
     """The cognitive architecture: greedy actions of a Q function on xi."""
 
-    capabilities: ClassVar[frozenset[str]] = frozenset()
+    capabilities: ClassVar[frozenset[Capability]] = frozenset(
+        {Capability.ROW_MASKS, Capability.FEATURES, Capability.Q_VALUES})
 
     q_function: QFunction
     actions: np.ndarray = field(default_factory=lambda: ACTIONS.copy())

@@ -53,6 +53,7 @@ import numpy as np
 
 from .angles import wrap
 from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
+from .controller import Capability
 from .fields import reject_unknown_fields
 
 #: the noise floor of the lag estimate is measured at this multiple of the dither frequency
@@ -121,7 +122,9 @@ class LeadParams:
 
 
 class LeadSeekingController:
-    """Core controller protocol: ``reset(B)``, ``step(theta (B, n), observed, dt) -> omega_a (B,)``.
+    """An :class:`~chronos_py.core.controller.AvatarController` (``reset(B)``, ``step(theta (B, n),
+    observed, dt) -> omega_a (B,)``) that continues from a previous one and records its features
+    ``last_xi`` (B, 4 or 5), the law's input.
 
     State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` the current lead (rad),
     ``sync`` r_bar and ``gate`` g (1 without the synchrony gate),
@@ -178,6 +181,8 @@ class LeadSeekingController:
         if st is not None and st["lead"].shape == (B,):
             for k, v in st.items():
                 setattr(self, k, v.copy() if isinstance(v, np.ndarray) else v)
+
+    capabilities = frozenset({Capability.CONTINUE, Capability.ROW_MASKS, Capability.FEATURES})
 
     _STATE = ("lead", "target", "lag_s", "response_gain", "t", "_x_mean", "_v_mean", "_X", "_V", "_N",
               "sync", "gate")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from .angles import wrap
-from .avatars import BIND_COUPLING, has_capability
+from .controller import Capability
 from .phase_estimation import PhaseEstimatorParams, estimator_step, init_state, phase_to_position
 
 TICK_S = 0.025  # the server's tick (40 Hz)
@@ -43,8 +43,9 @@ def extrapolate(theta: np.ndarray, velocity: np.ndarray, elapsed_s: float) -> np
 
 
 class EstimatedObservation:
-    """Controller wrapper (the core protocol: ``reset(B)``, ``step(theta, observed, dt)``, ``omega_a``);
-    the wrapped controller's own state (e.g. a lead controller's ``lead``) is on ``inner``.
+    """An :class:`~chronos_py.core.controller.AvatarController` wrapping another; it declares
+    ``COUPLING`` when the wrapped one does (and forwards the matrix). The wrapped controller's own
+    state (e.g. a lead controller's ``lead``) is on ``inner``.
 
     ``amp_pos``, ``amp_neg``: (G, n_h) half-cycle amplitudes per group and human; ``motor_noise``
     a scalar, (G,) or (G, n_h) position noise std; ``group_of_row`` (B,) which group each simulated row is
@@ -55,6 +56,7 @@ class EstimatedObservation:
                  group_of_row=None, tick_s: float = TICK_S,
                  params: PhaseEstimatorParams = PhaseEstimatorParams()):
         self.inner = inner
+        self.capabilities = inner.capabilities & {Capability.COUPLING}
         self.amp_pos = np.asarray(amp_pos, float)
         self.amp_neg = np.asarray(amp_neg, float)
         m = np.asarray(motor_noise, float)
@@ -72,9 +74,8 @@ class EstimatedObservation:
         return frozenset({BIND_COUPLING}) & getattr(self.inner, "capabilities", frozenset())
 
     def bind_coupling(self, K: np.ndarray) -> None:
-        """Forwarded to the wrapped controller, which declares that it takes the coupling matrix."""
-        if has_capability(self.inner, BIND_COUPLING):
-            self.inner.bind_coupling(K)
+        """Forwarded to the wrapped controller (declared only when it takes the matrix)."""
+        self.inner.bind_coupling(K)
 
     def reset(self, batch: int) -> None:
         self.inner.reset(batch)

@@ -44,6 +44,7 @@ import numpy as np
 
 from .angles import wrap
 from .avatars import OMEGA_BOUNDS, NaiveController, ca_observation
+from .controller import Capability
 from .fields import reject_unknown_fields
 from .lead import gated_law_frequency
 
@@ -266,8 +267,11 @@ def predict_r_net(model: FittedModel, recent: np.ndarray, adjacency: np.ndarray,
 
 
 class PlanningController:
-    """Core controller protocol: ``reset(B)``, ``step(theta (B, n), observed, dt) -> omega_a (B,)``;
-    :meth:`bind_coupling` tells it the coupling matrix (the graph and its own gains) before a run.
+    """An :class:`~chronos_py.core.controller.AvatarController` (``reset(B)``, ``step(theta (B, n),
+    observed, dt) -> omega_a (B,)``): :meth:`bind_coupling` tells it the coupling matrix (the graph
+    and its own gains) before a run, it continues from a previous one and records its features
+    ``last_xi`` (B, 5). Its rows are not independent (one random stream and one planning schedule
+    for the batch), so it does not declare ``ROW_MASKS`` although ``step`` takes (B, n) masks.
 
     State after each step (all (B,)): ``omega_a`` (rad/s), ``lead`` (rad, NaN while naive),
     ``gate`` g (1 while leading, else 0), ``lag_s`` the fitted loop lag L (s), ``predicted_gain``
@@ -275,7 +279,7 @@ class PlanningController:
     number of plans completed. ``model``: the last :class:`FittedModel`.
     """
 
-    capabilities: frozenset[str] = frozenset({"bind_coupling", "continue_from"})
+    capabilities = frozenset({Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES})
 
     def __init__(self, params: PlanParams = PlanParams(), bounds: tuple[float, float] = OMEGA_BOUNDS,
                  initial_omega: float = 0.0, law=None, coupling: np.ndarray | None = None):

@@ -15,7 +15,7 @@ from typing import Callable
 import numpy as np
 
 from .angles import wrap
-from .avatars import BIND_COUPLING, has_capability
+from .controller import Capability
 from .kuramoto import TRIG_DTYPE, coupling_term, delayed_coupling_term, rewrap
 from .order import order_parameter
 
@@ -50,7 +50,7 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
 
     K: (n, n) per-edge gains (from :func:`coupling_matrix`), n = n_h (+ 1 with an avatar).
     theta0: (B, n) initial phases. frequencies(k) -> (B, n_h) natural frequencies at step k.
-    controller: an avatar controller (see :mod:`avatars`) or None. avatar_observes: (n,) bool of the
+    controller: an :class:`~chronos_py.core.controller.AvatarController` or None. avatar_observes: (n,) bool of the
     nodes the avatar observes (default: the ones it is coupled to, K[-1] > 0, else all humans).
     delay_steps: reaction delay of each human in steps: (n_h,) or (B, n_h) ints, or a callable
     k -> (B, n_h) with attribute ``max_steps`` (e.g. :class:`chronos_py.core.human.DelaySchedule`).
@@ -65,8 +65,8 @@ def simulate_group(K: np.ndarray, theta0: np.ndarray, frequencies: Callable[[int
     mask_h[:n_h] = True
     if has_avatar:
         controller.reset(B)
-        if has_capability(controller, BIND_COUPLING):  # told the graph and its gains
-            controller.bind_coupling(K)
+        if Capability.COUPLING in controller.capabilities:
+            controller.bind_coupling(K)  # a model-based avatar is told the graph and its gains
         if avatar_observes is None:
             # (n,) for shared gains, (B, n) for one gain matrix per group; an avatar coupled to
             # nobody (a pacemaker) observes every human.

@@ -1,10 +1,11 @@
 """The cognitive architecture's policies: training env, DQN trainer, TorchScript export, runtime.
 
-Other tools use only :func:`load_policy` (no training code imported):
-
-    from chronos_py.policy import load_policy
-    ctrl = load_policy("ca_dqn_lead.pt").make_controller()   # a core.avatars.AvatarController
+Other tools use only :func:`load_policy` (no training code imported): ``load_policy(path)`` gives a
+:class:`Policy`, and ``load_policy(path).make_controller()`` an
+:class:`~chronos_py.core.controller.AvatarController`.
 """
+
+from .runtime import Policy, PolicyError, load_policy
 
 #: The cognitive architecture every tool runs unless told otherwise: the protocols
 #: (protocols/*.yaml name it; a test keeps them in step), ``chronos-server --policy``, the
@@ -13,10 +14,4 @@ DEFAULT_CA_POLICY = "ca_dqn_lead.pt"
 #: The paper's own cognitive architecture (3-128-64-11 DQN, retrained as the paper describes).
 PAPER_CA_POLICY = "ca_dqn_paper.pt"
 
-
-def load_policy(path, threads: int | None = 1):
-    """:func:`chronos_py.policy.runtime.load_policy`: the policy file ``path`` (a path or a bundled
-    name) checked against its metadata; ``.make_controller()`` gives its avatar controller."""
-    from .runtime import load_policy as _load
-
-    return _load(path, threads=threads)
+__all__ = ["DEFAULT_CA_POLICY", "PAPER_CA_POLICY", "Policy", "PolicyError", "load_policy"]

@@ -1,8 +1,11 @@
 """Policy kinds: the input contract of each TorchScript policy, and its controller.
 
-A *kind* names what the TorchScript module's input tensor means. Every kind maps a float32
-tensor (B, input_dim) to (B, 11) Q-values for the actions Delta omega = -0.5, -0.4, ..., 0.5 (rad/s)
-in that order; the avatar applies ``omega_a <- clip(omega_a + ACTIONS[argmax Q], *omega_bounds)``.
+A *kind* names what the TorchScript module's input and output tensors mean. A DQN kind
+(``DQN_KINDS``) maps a float32 tensor (B, input_dim) to (B, 11) Q-values for the actions
+Delta omega = -0.5, -0.4, ..., 0.5 (rad/s) in that order; the avatar applies
+``omega_a <- clip(omega_a + ACTIONS[argmax Q], *omega_bounds)``. A law kind (``LAW_KINDS``) maps
+it to (B, 1) frequencies omega_a (rad/s). :func:`make_controller` gives the
+:class:`~chronos_py.core.controller.AvatarController` of each kind.
 
 ``ca_dqn_v1`` (the paper's contract): input (B, 3) = [arg q_a (rad, (-pi, pi]), 1 - |q_a| (in [0, 1]),
 omega_a (rad/s, the frequency *before* this step's update)], raw (no scaling), with
@@ -46,6 +49,7 @@ import numpy as np
 
 from chronos_py.core.avatars import (ACTIONS, OMEGA_BOUNDS, CAController, QFunction, apply_action,
                                      ca_observation, greedy_actions)
+from chronos_py.core.controller import AvatarController, Capability
 
 KIND_PAPER = "ca_dqn_v1"
 KIND_HISTORY = "ca_dqn_hist_v1"
@@ -141,10 +145,10 @@ class HistoryFeatures:
 
 @dataclass
 class HistoryCAController:
-    """A CA on the ca_dqn_hist_v1 contract; same protocol as :class:`CAController`."""
+    """A CA on the ca_dqn_hist_v1 contract, an :class:`AvatarController` like :class:`CAController`
+    (one observation mask (n,) for the batch: no ``ROW_MASKS``)."""
 
-    capabilities: ClassVar[frozenset[str]] = frozenset()
-
+    capabilities = frozenset({Capability.FEATURES, Capability.Q_VALUES})
     q_function: QFunction
     history_length: int
     history_stride: int
@@ -178,35 +182,32 @@ class HistoryCAController:
         return self.omega_a
 
 
-def make_controller(kind: str, q_function: QFunction, actions: np.ndarray,
+def make_controller(kind: str, module, actions: np.ndarray,
                     bounds: tuple[float, float], contract: dict | None = None,
                     initial_omega: float = 0.0, lead_params: dict | None = None,
-                    plan_params: dict | None = None, lead_dqn_params: dict | None = None):
-    """The avatar controller for a policy of ``kind`` (core controller protocol).
+                    plan_params: dict | None = None) -> AvatarController:
+    """The avatar controller for a policy of ``kind``.
 
-    ``q_function`` is the module as a numpy callable (B, input_dim) -> (B, output_dim)."""
-    if kind == KIND_DQN_LEAD:
-        m = _dqn_lead()
-        return m.LeadDQNController(m.LeadDQNParams.from_dict(lead_dqn_params or {}), q_function,
-                                   bounds=bounds, initial_omega=initial_omega)
+    ``module`` is the policy's module as a numpy callable (B, input_dim) -> (B, output_dim): the
+    Q-values of a DQN kind, the frequency omega_a (rad/s) of a law kind."""
     if kind == KIND_PLAN:
         from chronos_py.core.planner import PlanningController, PlanParams
 
         return PlanningController(PlanParams.from_dict(plan_params or {}), bounds=bounds,
                                   initial_omega=initial_omega,
-                                  law=lambda x: np.asarray(q_function(x), float)[:, 0])
+                                  law=lambda x: np.asarray(module(x), float)[:, 0])
     if kind in LEAD_KINDS:
         from chronos_py.core.lead import LeadParams, LeadSeekingController
 
         return LeadSeekingController(LeadParams.from_dict(lead_params or {}), bounds=bounds,
                                      initial_omega=initial_omega,
-                                     law=lambda x: np.asarray(q_function(x), float)[:, 0])
+                                     law=lambda x: np.asarray(module(x), float)[:, 0])
     if kind == KIND_PAPER:
-        return CAController(q_function, actions=np.asarray(actions, float).copy(), bounds=bounds,
+        return CAController(module, actions=np.asarray(actions, float).copy(), bounds=bounds,
                             initial_omega=initial_omega)
     if kind == KIND_HISTORY:
         c = contract or {}
-        return HistoryCAController(q_function, int(c["history_length"]), int(c["history_stride"]),
+        return HistoryCAController(module, int(c["history_length"]), int(c["history_stride"]),
                                    actions=np.asarray(actions, float).copy(), bounds=bounds,
                                    initial_omega=initial_omega)
     raise ValueError(f"unknown policy kind {kind!r} (known: {', '.join(KINDS)})")

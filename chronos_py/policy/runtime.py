@@ -1,18 +1,21 @@
 """Load a shipped policy (TorchScript + metadata JSON) and run it as an avatar controller.
 
-    from chronos_py.policy.runtime import load_policy
+    from chronos_py.policy import load_policy
     policy = load_policy("ca_dqn.pt")            # a path, or a bare name bundled in policies/
-    q = policy.q_values(xi)                       # xi (B, input_dim) -> (B, 11) np.float32
-    ctrl = policy.make_controller()               # core controller protocol: reset/step
+    out = policy.forward(x)                       # x (B, input_dim) -> (B, output_dim) np.float32
+    q = policy.q_values(xi)                       # DQN kinds only: xi (B, input_dim) -> (B, 11)
+    ctrl = policy.make_controller()               # an AvatarController: reset/step
 
-The metadata is checked against the module and the kind's contract; anything missing or
-inconsistent raises :class:`PolicyError` naming the file and the field.
+The file is loaded first (a corrupt or non-TorchScript ``.pt`` is refused as such), then its
+metadata is checked against the module and the kind's contract; anything missing, unknown or
+inconsistent raises :class:`PolicyError`, one line naming the file and the problem.
 """
 
 from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from chronos_py.core.avatars import ACTIONS
+from chronos_py.core.controller import AvatarController, check_controller
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
@@ -37,11 +41,19 @@ KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hi
 
 
 class PolicyError(ValueError):
-    """A policy file or its metadata is missing, unreadable or inconsistent."""
+    """A policy file or its metadata is missing, unreadable or inconsistent (one line)."""
 
 
 def _fail(where: Path, msg: str) -> None:
-    raise PolicyError(f"policy {where}: {msg}")
+    raise PolicyError(" ".join(f"policy {where}: {msg}".split()))
+
+
+def _reason(exc: BaseException) -> str:
+    """One line of an exception's message: TorchScript's carry a whole traceback, whose last
+    ``...Error: ...`` line says what failed; otherwise the first line."""
+    lines = [ln.strip() for ln in str(exc).strip().splitlines() if ln.strip()]
+    errors = [ln for ln in lines if re.match(r"^[A-Za-z_.]*Error: ", ln)]
+    return errors[-1] if errors else (lines or [type(exc).__name__])[0].split(". ")[0]
 
 
 def validate_metadata(meta: object, where: Path) -> dict:
@@ -117,7 +129,8 @@ def validate_metadata(meta: object, where: Path) -> dict:
 
 @dataclass
 class Policy:
-    """A loaded policy. ``q_values(x)`` maps (B, input_dim) -> (B, 11) float32 (numpy)."""
+    """A loaded policy. ``forward(x)`` maps (B, input_dim) -> (B, output_dim) float32 (numpy):
+    Q-values for a DQN kind (also :meth:`q_values`), frequencies omega_a (rad/s) for a law kind."""
 
     path: Path
     module: object  # torch.jit.ScriptModule
@@ -156,24 +169,33 @@ class Policy:
     def name(self) -> str:
         return self.metadata.get("name", self.path.stem)
 
-    def q_values(self, xi: np.ndarray) -> np.ndarray:
-        """The module's output (B, output_dim) float32 for inputs ``xi`` (B, input_dim) (or
-        (input_dim,) -> (1, output_dim)): Q-values (B, 11) for the DQN kinds, omega_a (B, 1) for
-        the lead kinds."""
+    def forward(self, x: np.ndarray) -> np.ndarray:
+        """The module's output (B, output_dim) float32 for inputs ``x`` (B, input_dim) (or
+        (input_dim,) -> (1, output_dim)): Q-values (B, 11) for the DQN kinds, omega_a (B, 1) in
+        rad/s for the law kinds."""
         import torch
 
-        x = np.asarray(xi, dtype=np.float32)
-        if x.ndim == 1:
-            x = x[None]
-        if x.ndim != 2 or x.shape[1] != self.input_dim:
+        a = np.asarray(x, dtype=np.float32)
+        if a.ndim == 1:
+            a = a[None]
+        if a.ndim != 2 or a.shape[1] != self.input_dim:
             raise ValueError(f"policy {self.name}: input must be (B, {self.input_dim}) for kind "
-                             f"{self.kind}, got shape {np.shape(xi)}")
+                             f"{self.kind}, got shape {np.shape(x)}")
         with torch.no_grad():
-            return self.module(torch.from_numpy(np.ascontiguousarray(x))).numpy()
+            return self.module(torch.from_numpy(np.ascontiguousarray(a))).numpy()
 
-    def make_controller(self, initial_omega: float = 0.0):
-        """A fresh avatar controller (reset(batch), step(theta, observed, dt) -> omega_a (B,))."""
-        return make_controller(self.kind, self.q_values, self.actions, self.omega_bounds,
+    def q_values(self, xi: np.ndarray) -> np.ndarray:
+        """Q-values (B, 11) float32 for the actions in order, for the states ``xi`` (B, input_dim)
+        of a DQN kind; a law kind's module gives frequencies, not Q-values (use :meth:`forward`)."""
+        if self.kind not in DQN_KINDS:
+            raise TypeError(f"policy {self.name}: a {self.kind} module returns frequencies omega_a "
+                            f"(rad/s), not Q-values; use forward()")
+        return self.forward(xi)
+
+    def make_controller(self, initial_omega: float = 0.0) -> AvatarController:
+        """A fresh :class:`~chronos_py.core.controller.AvatarController` driven by the module,
+        starting at ``initial_omega`` (rad/s)."""
+        return make_controller(self.kind, self.forward, self.actions, self.omega_bounds,
                                self.metadata["input_contract"], initial_omega,
                                lead_params=self.metadata.get("lead_params"),
                                plan_params=self.metadata.get("plan_params"),
@@ -183,8 +205,10 @@ class Policy:
 def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
     """Load ``path`` (.pt, or a bare name bundled in ``policies/``) and its ``.json`` metadata.
 
-    ``threads``: torch's intra-op thread count is set to this (process-wide) - one thread is the
-    fastest for these tiny nets and avoids 10-100x slow-downs on a busy machine; None leaves it.
+    The module is loaded before the metadata is read, so a corrupt file is refused as corrupt
+    whatever its metadata. ``threads``: torch's intra-op thread count is set to this
+    (process-wide) - one thread is the fastest for these tiny nets and avoids 10-100x slow-downs
+    on a busy machine; None leaves it.
     """
     import torch
 
@@ -195,32 +219,33 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
         p = resources.find("policies", path)
     except FileNotFoundError as exc:
         raise PolicyError(str(exc)) from None
-    mp = p.with_suffix(".json")
-    if not mp.exists():
-        _fail(p, f"metadata file {mp.name} is missing beside it")
-    try:
-        meta = json.loads(mp.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        _fail(p, f"metadata {mp.name} is not valid JSON: {exc}")
-    meta = validate_metadata(meta, p)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             module = torch.jit.load(str(p), map_location="cpu")
     except Exception as exc:  # noqa: BLE001 - torch raises many types; report them alike
-        reason = (str(exc).strip().splitlines() or [type(exc).__name__])[0].split(". ")[0]
-        _fail(p, f"the file is corrupt or not a TorchScript module (torch.jit.load: {reason})")
+        _fail(p, f"the file is corrupt or not a TorchScript module (torch.jit.load: {_reason(exc)})")
+    mp = p.with_suffix(".json")
+    if not mp.exists():
+        _fail(p, f"metadata file {mp.name} is missing beside it")
+    try:
+        meta = json.loads(mp.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        _fail(p, f"metadata {mp.name} is corrupt (not valid JSON: {_reason(exc)})")
+    meta = validate_metadata(meta, p)
     module.eval()
     pol = Policy(p, module, meta)
     try:
-        out = pol.q_values(np.zeros((2, pol.input_dim), np.float32))
+        out = pol.forward(np.zeros((2, pol.input_dim), np.float32))
     except Exception as exc:  # noqa: BLE001
-        _fail(p, f"module does not accept float32 (B, {pol.input_dim}) input: {exc}")
+        _fail(p, f"the metadata contradicts the module: a {pol.kind} policy takes float32 "
+                 f"(B, {pol.input_dim}) input, the module refuses it ({_reason(exc)})")
     if out.shape != (2, pol.output_dim):
-        _fail(p, f"module returns shape {out.shape[1:]} per state, a {pol.kind} policy must give "
-                 f"{pol.output_dim}")
+        _fail(p, f"the metadata contradicts the module: it returns shape {out.shape[1:]} per state, "
+                 f"a {pol.kind} policy must give ({pol.output_dim},)")
     if pol.kind in LAW_KINDS:
         _check_law_module(pol)
+    check_controller(pol.make_controller())
     return pol
 
 
@@ -245,8 +270,8 @@ def _check_law_module(pol: Policy) -> None:
     x = np.column_stack(cols).astype(np.float32)
     g = x[:, 4].astype(float) if gated else 1.0
     want = x[:, 2].astype(float) + g * gain * wrap(x[:, 3].astype(float) - x[:, 0].astype(float))
-    got = pol.q_values(x)[:, 0].astype(float)
+    got = pol.forward(x)[:, 0].astype(float)
     if not np.allclose(got, want, atol=1e-3):
         law = "omega_hat + g * gain * wrap(delta - arg q_a)" if gated else "omega_hat + gain * wrap(delta - arg q_a)"
-        _fail(pol.path, f"module disagrees with {law} for "
+        _fail(pol.path, f"the metadata contradicts the module: it disagrees with {law} for "
                         f"the metadata's gain = {gain:.4g} (max error {np.max(np.abs(got - want)):.3g} rad/s)")

@@ -29,8 +29,8 @@ from typing import TYPE_CHECKING, NamedTuple
 import numpy as np
 
 from chronos_py.core.angles import wrap
-from chronos_py.core.avatars import (ACTIONS, BIND_COUPLING, CONTINUE_FROM, FixedFrequencyController,
-                                     NaiveController, has_capability)
+from chronos_py.core.avatars import FixedFrequencyController, NaiveController
+from chronos_py.core.controller import AvatarController, Capability, supports
 from chronos_py.core.observation import extrapolate, tick_velocity
 from chronos_py.core.phase_estimation import averaged_amplitudes, phase_to_position
 from chronos_py.wire.messages import X_LIMIT
@@ -63,14 +63,6 @@ class AvatarStep:
     xi: list[float] | None = None
 
 
-def load_policy_controller(policy: str):
-    """(controller, policy object) from a TorchScript policy path/bare name (server extra: torch)."""
-    from chronos_py.policy.runtime import load_policy
-
-    pol = load_policy(policy)
-    return pol.make_controller(), pol
-
-
 def integration_note(policy_dt: float | None, tick_dt: float, integration: str,
                      name: str = "the avatar's policy") -> str | None:
     """How a policy avatar is stepped, in a lab's words (None when the policy's Δt is the tick's):
@@ -95,12 +87,14 @@ def integration_note(policy_dt: float | None, tick_dt: float, integration: str,
 class AvatarHost:
     """One avatar; ``step`` once per tick with the participants' estimates.
 
-    ``controller``: core protocol (reset(B), step(theta (1, n+1), observed (n+1,), dt) -> ω (1,)).
+    ``controller``: an :class:`AvatarController` stepped with a batch of one (step(theta
+    (1, n+1), observed (n+1,), dt) -> ω (1,)); None for a naive or fixed ``spec``.
     ``policy_dt``: the Δt a policy was trained at (None for naive/fixed).
     """
 
-    def __init__(self, spec: AvatarSpec, tick_dt: float, n_humans_in_trial: int, controller=None,
-                 policy_dt: float | None = None, integration: str = "policy"):
+    def __init__(self, spec: AvatarSpec, tick_dt: float, n_humans_in_trial: int,
+                 controller: AvatarController | None = None, policy_dt: float | None = None,
+                 integration: str = "policy"):
         self.spec = spec
         self.kind = spec.kind
         self.tick_dt = float(tick_dt)
@@ -114,9 +108,9 @@ class AvatarHost:
                 controller = FixedFrequencyController(float(spec.fixed_omega))
             else:
                 raise ValueError(f"avatar kind {spec.kind!r} needs a controller (policy)")
-        self.controller = controller
+        self.controller: AvatarController = controller
         self.controller.reset(1)
-        if spec.kind == "ca" and hasattr(self.controller, "omega_a"):
+        if spec.kind == "ca":
             self.controller.omega_a = np.full(1, float(spec.initial_omega))
         self.policy_dt = policy_dt
         if policy_dt is not None and integration == "policy":
@@ -127,7 +121,7 @@ class AvatarHost:
         if note:  # the session says it once, at its start (chronos-server); here per trial
             log.debug("%s", note)
         self.theta = float(wrap(spec.initial_theta))
-        self.omega = float(getattr(self.controller, "omega_a", np.zeros(1))[0])
+        self.omega = float(self.controller.omega_a[0])
         self._acc = 0.0
         self._prev_theta: np.ndarray | None = None
         self._next: AvatarStep | None = None  # the state the last step reached, shown next
@@ -196,24 +190,23 @@ class AvatarHost:
             self.omega = omega
         out = self.shown(amp_pos, amp_neg, amp_mask)
         out.substeps = k
-        last_a = getattr(self.controller, "last_action", None)
-        if last_a is not None and k:
-            a = int(np.asarray(last_a)[0])
+        ctrl = self.controller
+        if k and supports(ctrl, Capability.Q_VALUES) and ctrl.last_action is not None:
+            a = int(np.asarray(ctrl.last_action)[0])
             out.action = a
-            acts = getattr(self.controller, "actions", ACTIONS)
-            out.delta_omega = float(acts[a])
-            out.q_values = [float(v) for v in np.asarray(self.controller.last_q)[0]]
-            out.xi = [float(v) for v in np.asarray(self.controller.last_xi)[0]]
-        elif k and getattr(self.controller, "last_xi", None) is not None:
-            # a lead avatar: xi = [arg q_a, 1 - |q_a|, omega_hat, delta (, g)] of the last substep
-            out.xi = [float(v) for v in np.asarray(self.controller.last_xi)[0]]
+            out.delta_omega = float(ctrl.actions[a])
+            out.q_values = [float(v) for v in np.asarray(ctrl.last_q)[0]]
+            out.xi = [float(v) for v in np.asarray(ctrl.last_xi)[0]]
+        elif k and supports(ctrl, Capability.FEATURES) and ctrl.last_xi is not None:
+            # a law avatar: xi = [arg q_a, 1 - |q_a|, omega_hat, delta (, g)] of the last substep
+            out.xi = [float(v) for v in np.asarray(ctrl.last_xi)[0]]
         self._next = out
         return out
 
 
 class PolicyCache:
     """The TorchScript policies loaded in this process, and the last controller of each
-    delay-compensating policy (one with ``continue_from``), whose adapted lead the next trial
+    policy whose controller declares ``Capability.CONTINUE``, whose adapted state the next trial
     with that policy starts from: the people's reaction delays do not change between the trials
     of a session."""
 
@@ -226,20 +219,22 @@ class PolicyCache:
         seconds and hold the GIL, so a session loads its policies before it starts."""
         pol = self._policies.get(policy)
         if pol is None:
-            _, pol = load_policy_controller(policy)
-            xi = np.zeros((1, pol.input_dim), np.float32)
+            from chronos_py.policy import load_policy  # server extra: torch
+
+            pol = load_policy(policy)
+            x = np.zeros((1, pol.input_dim), np.float32)
             for _ in range(POLICY_WARMUP_CALLS):
-                pol.q_values(xi)
+                pol.forward(x)
             self._policies[policy] = pol
             freeze_long_lived_objects()  # torch's objects: out of the collector's full scans
         return pol
 
-    def controller(self, policy: str, initial_omega: float):
-        """(a new controller of ``policy``, the policy); a delay-compensating one continues from
-        the last controller of the same policy."""
+    def controller(self, policy: str, initial_omega: float) -> tuple[AvatarController, object]:
+        """(a new controller of ``policy``, the policy); one that declares ``CONTINUE`` continues
+        from the last controller of the same policy."""
         pol = self.load(policy)
         ctrl = pol.make_controller(initial_omega=initial_omega)
-        if has_capability(ctrl, CONTINUE_FROM):
+        if supports(ctrl, Capability.CONTINUE):
             prev = self.lead_memory.get(policy)
             if prev is not None:
                 ctrl.continue_from(prev)
@@ -269,10 +264,10 @@ def make_avatar(spec: TrialSpec, routing: Routing, tick_dt: float, integration: 
             raise ValueError("a CA avatar needs a policy (path or bundled name)")
         ctrl, pol = policies.controller(av.policy, av.initial_omega)
         policy_dt = float(pol.dt)
-        policy_name = str(getattr(pol, "path", av.policy))
+        policy_name = str(pol.path)
     host = AvatarHost(av, tick_dt, len(spec.participants), controller=ctrl, policy_dt=policy_dt,
                       integration=integration)
-    if ctrl is not None and has_capability(ctrl, BIND_COUPLING):
+    if ctrl is not None and supports(ctrl, Capability.COUPLING):
         # a model-based avatar is told the graph and its own gains (it fits the rest)
         observes = set(routing.avatar_observes)
         ctrl.bind_coupling(host.coupling_matrix(spec.matrix(), [p in observes for p in spec.participants]))

@@ -27,9 +27,9 @@ from typing import Callable, Sequence
 import numpy as np
 
 from chronos_py import resources
+from chronos_py.core.avatars import CAController, NaiveController, mlp_q_function
+from chronos_py.core.controller import AvatarController, Capability, supports
 from chronos_py.policy import DEFAULT_CA_POLICY
-from chronos_py.core.avatars import (BIND_COUPLING, CAController, NaiveController, has_capability,
-                                     mlp_q_function)
 
 DT = 0.01  # s, the paper's step
 DEFAULT_POLICY = DEFAULT_CA_POLICY
@@ -40,16 +40,18 @@ DEFAULT_WINDOW_S = 5.0  # T_w of the group synchronization index (docs/model.md 
 # ---- avatars ---------------------------------------------------------------------------------
 @dataclass
 class Avatar:
-    """A named avatar condition: ``make()`` returns a fresh core controller."""
+    """A named avatar condition: ``make()`` returns a fresh :class:`AvatarController`."""
 
     label: str
-    make: Callable[[], object]
+    make: Callable[[], AvatarController]
     source: str = ""
     kind: str = "ca"  # ca | naive | fixed
 
 
 class RowFixedController:
     """Fixed-frequency avatars with one frequency per batch row (rad/s), shape (B,)."""
+
+    capabilities = frozenset({Capability.ROW_MASKS})
 
     def __init__(self, omegas: Sequence[float]):
         self.omegas = np.asarray(omegas, dtype=float)
@@ -65,10 +67,18 @@ class RowFixedController:
 
 
 class MultiController:
-    """Several controllers on consecutive row slices of one batch: [(controller, n_rows), ...]."""
+    """Several controllers on consecutive row slices of one batch: [(controller, n_rows), ...].
+    It declares ``COUPLING`` when a part does, ``ROW_MASKS`` when every part does."""
 
-    def __init__(self, parts: Sequence[tuple[object, int]]):
+    def __init__(self, parts: Sequence[tuple[AvatarController, int]]):
         self.parts = [(c, int(n)) for c, n in parts if int(n) > 0]
+        caps = [c.capabilities for c, _ in self.parts]
+        declared = set()
+        if any(Capability.COUPLING in c for c in caps):
+            declared.add(Capability.COUPLING)
+        if all(Capability.ROW_MASKS in c for c in caps):
+            declared.add(Capability.ROW_MASKS)
+        self.capabilities = frozenset(declared)
         bounds = np.cumsum([0] + [n for _, n in self.parts])
         self.slices = [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
         self.total = int(bounds[-1])
@@ -91,7 +101,7 @@ class MultiController:
         """Pass the coupling matrix ((n, n), or (B, n, n) sliced by rows) to parts that take it."""
         K = np.asarray(K)
         for (c, _), sl in zip(self.parts, self.slices):
-            if has_capability(c, BIND_COUPLING):
+            if supports(c, Capability.COUPLING):
                 c.bind_coupling(K[sl] if K.ndim == 3 else K)
 
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
@@ -148,7 +158,7 @@ def policy_avatar(name: str | Path) -> Avatar:
     """A shipped (or given) TorchScript policy through the policy runtime."""
     import torch
 
-    from chronos_py.policy.runtime import load_policy  # torch only when a policy is used
+    from chronos_py.policy import load_policy  # torch only when a policy is used
 
     # torch's intra-op thread pool makes a small forward pass many times slower on a busy
     # machine (threads wait for each other): the studies run one thread (batched numpy does the rest).

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from chronos_py.core.avatars import CAController, NaiveController
+from chronos_py.core.controller import Capability, supports
 from chronos_py.core.graphs import algebraic_connectivity, avatar_attachments, with_avatar
 from chronos_py.core.simulation import simulate_group
 from chronos_py.profiles import load_profile
@@ -29,10 +29,15 @@ PROFILE = "alderisio2017_group1"
 
 
 class _FixedMask:
-    """Wraps a controller with its own observation mask (for controllers without per-row masks)."""
+    """Wraps a controller with its own observation mask (for controllers without ``ROW_MASKS``);
+    it declares ``COUPLING`` when the wrapped one does."""
 
     def __init__(self, inner, mask):
         self.inner, self.mask = inner, np.asarray(mask, bool)
+        self.capabilities = inner.capabilities & {Capability.COUPLING}
+
+    def bind_coupling(self, K):
+        self.inner.bind_coupling(K)
 
     @property
     def omega_a(self):
@@ -67,9 +72,10 @@ def run(args) -> int:
 
 
 def _controller(av, masks):
-    """One controller over rows with per-row masks (batched when the controller supports it)."""
+    """One controller over rows with per-row masks (batched when the controller declares
+    ``ROW_MASKS``)."""
     c = av.make()
-    if isinstance(c, (CAController, NaiveController)):
+    if supports(c, Capability.ROW_MASKS):
         return c
     parts = [(_FixedMask(av.make(), m), 1) for m in masks]
     return MultiController(parts)

@@ -36,7 +36,7 @@ from chronos_py.core.avatars import CAController, NaiveController, mlp_q_functio
 from chronos_py.core.kuramoto import coupling_matrix
 from chronos_py.core.simulation import simulate_group
 
-from .common import MultiController
+from .common import MultiController, RowFixedController
 
 DT = 0.01
 REFERENCE_ENV = "CHRONOS_REFERENCE_JSON"
@@ -66,20 +66,6 @@ LITERATURE_GROUPS: tuple[LiteratureGroup, ...] = (
                     (3.04, 6.36, 3.34, 9.91, 5.21), 1.6,
                     17.8, 20.0, 0.833, 0.854, 0.862),
 )
-
-
-class _RowsFixed:
-    """Fixed-frequency avatars, one frequency per batch row (rad/s)."""
-
-    def __init__(self, omegas):
-        self.omegas = np.asarray(omegas, float)
-        self.omega_a = self.omegas.copy()
-
-    def reset(self, batch: int) -> None:
-        self.omega_a = self.omegas.copy()
-
-    def step(self, theta, observed, dt):
-        return self.omega_a
 
 
 class _SharedNoise:
@@ -137,7 +123,7 @@ def evaluate_groups(avatars: dict, *, seconds: float = 300.0, jitter_std: float 
                               n_steps, dt, delay_steps=delay_steps)
         labels = list(avatars) + ["naive"]
         parts = [(avatars[k](), reps) for k in avatars] + [(NaiveController(), reps)]
-        parts.append((_RowsFixed(np.repeat(sw, reps)), reps * len(sw)))
+        parts.append((RowFixedController(np.repeat(sw, reps)), reps * len(sw)))
         rows = reps * (len(labels) + len(sw))
         ctrl = MultiController(parts)
         res = simulate_group(K, np.tile(th0, (rows // reps, 1)),
@@ -192,7 +178,7 @@ def evaluate_policy_file(path, *, seconds: float = 300.0, jitter_std: float = 0.
                          seed: int = 0, delay_s: float = 0.0, reference_json=None,
                          sweep=None, random_phases: bool = False) -> dict:
     """Load a policy file and evaluate it (plus the reference weights when given)."""
-    from chronos_py.policy.runtime import load_policy
+    from chronos_py.policy import load_policy
 
     pol = load_policy(path)
     avatars = {"policy": pol.make_controller}
@@ -255,7 +241,7 @@ def run(args) -> int:
                                   random_phases=args.random_phases)
     if args.update_metadata:
         from chronos_py.policy.export import update_metadata
-        from chronos_py.policy.runtime import load_policy
+        from chronos_py.policy import load_policy
 
         update_metadata(load_policy(args.policy).path, evaluation=report["summary"])
     if args.json:

@@ -70,7 +70,7 @@ def pick_policy(choice: str = "auto") -> tuple[Path, str]:
     first bundled policy (by name) of a delay-robust kind, ``ca_plan_v1`` before ``ca_lead_v1`` before
     ``ca_lead_sync_v1`` before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
     from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN
-    from chronos_py.policy.runtime import load_policy
+    from chronos_py.policy import load_policy
 
     if choice != "auto":
         return resources.find("policies", choice), "given"
@@ -98,7 +98,7 @@ def pick_policy(choice: str = "auto") -> tuple[Path, str]:
 
 def policy_info(path: Path) -> dict:
     """Name, kind, dt and SHA-256 of a policy file (its metadata loaded and checked)."""
-    from chronos_py.policy.runtime import load_policy
+    from chronos_py.policy import load_policy
 
     pol = load_policy(path)
     return {"file": path.name, "name": pol.name, "kind": pol.kind, "dt": pol.dt,

@@ -12,6 +12,8 @@ from chronos_py.core.phase_estimation import estimator_step, init_state, phase_t
 class Recorder:
     """A controller that records what it is shown and outputs a constant omega."""
 
+    capabilities = frozenset()
+
     def __init__(self):
         self.omega_a = np.zeros(1)
 

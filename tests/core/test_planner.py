@@ -25,6 +25,8 @@ class _Freq:
 class _Recorder:
     """A fixed-frequency avatar that records what it observes (to fit on)."""
 
+    capabilities = frozenset()
+
     def __init__(self, omega):
         self.omega, self.seen = omega, []
 

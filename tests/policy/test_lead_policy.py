@@ -34,7 +34,7 @@ def test_scripted_law_matches_the_numpy_controller(tmp_path):
     assert pol.kind == KIND_LEAD and pol.input_dim == 4 and pol.output_dim == 1
     x = np.array([[np.pi - 0.1, 0.2, 4.0, -np.pi + 0.1]], np.float32)
     want = 4.0 + 1.5 * wrap(x[0, 3] - x[0, 0])  # wraps across the branch cut: +0.2 rad
-    assert pol.q_values(x)[0, 0] == pytest.approx(want, abs=1e-4)
+    assert pol.forward(x)[0, 0] == pytest.approx(want, abs=1e-4)
 
     rng = np.random.default_rng(0)
     ctrl_pt = pol.make_controller()
@@ -158,7 +158,7 @@ def test_sync_gated_law_round_trips_and_matches_the_numpy_controller(tmp_path):
     pol = load_policy(path)
     assert pol.kind == "ca_lead_sync_v1" and pol.input_dim == 5 and pol.output_dim == 1
     x = np.array([[0.5, 0.1, 4.0, 1.5, 0.25], [0.5, 0.1, 4.0, 1.5, 0.0]], np.float32)
-    np.testing.assert_allclose(pol.q_values(x)[:, 0], [4.0 + 0.25 * 2.0 * 1.0, 4.0], atol=1e-5)
+    np.testing.assert_allclose(pol.forward(x)[:, 0], [4.0 + 0.25 * 2.0 * 1.0, 4.0], atol=1e-5)
 
     rng = np.random.default_rng(1)
     ctrl_pt, ctrl_np = pol.make_controller(), LeadSeekingController(SYNC_PARAMS)

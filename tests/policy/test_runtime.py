@@ -103,7 +103,7 @@ def test_refuses_missing_metadata_and_wrong_shape(tmp_path):
     meta = build_metadata(dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
                           training_config={}, seed=0, name="bad")
     p2, _ = save_policy(QNetwork(4), tmp_path / "bad.pt", meta)
-    with pytest.raises(PolicyError, match="does not accept"):
+    with pytest.raises(PolicyError, match="contradicts the module"):
         load_policy(p2)
     (tmp_path / "junk.pt").write_bytes(b"not torch")
     (tmp_path / "junk.json").write_text(json.dumps(meta))

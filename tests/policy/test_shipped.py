@@ -57,7 +57,7 @@ def test_network_variant_of_the_lead_policy_differs_only_by_its_safeguards():
     assert net.metadata["lead_params"] == dict(base.metadata["lead_params"], **changed)
     assert net.metadata["training_config"] == base.metadata["training_config"]
     x = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
-    np.testing.assert_array_equal(net.q_values(x), base.q_values(x))  # the same scripted law
+    np.testing.assert_array_equal(net.forward(x), base.forward(x))  # the same scripted law
 
 
 @pytest.mark.parametrize("name", ["ca_plan", "ca_plan_obs"])
