@@ -176,7 +176,7 @@ class LeadSeekingController:
         self._gated = p["sync_gate"] > 0  # per row
         self._any_gated = bool(np.any(self._gated))  # then the module takes the gate as a fifth input
         self._prev: np.ndarray | None = None
-        self.last_action = self.last_q = self.last_xi = None
+        self.last_xi = None
         st = self._start_state
         if st is not None and st["lead"].shape == (B,):
             for k, v in st.items():
