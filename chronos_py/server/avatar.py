@@ -40,6 +40,7 @@ from .trial import AvatarSpec, Routing, TrialSpec
 
 if TYPE_CHECKING:
     from chronos_py.core.phase_estimation import PhaseEstimatorState
+    from chronos_py.policy import Policy
 
     from .participants import TrialRows
 
@@ -211,10 +212,10 @@ class PolicyCache:
     of a session."""
 
     def __init__(self):
-        self._policies: dict[str, object] = {}
-        self.lead_memory: dict[str, object] = {}
+        self._policies: dict[str, "Policy"] = {}
+        self.lead_memory: dict[str, AvatarController] = {}
 
-    def load(self, policy: str):
+    def load(self, policy: str) -> "Policy":
         """Load (and warm up) a policy once; importing torch and the first TorchScript calls take
         seconds and hold the GIL, so a session loads its policies before it starts."""
         pol = self._policies.get(policy)
@@ -229,7 +230,7 @@ class PolicyCache:
             freeze_long_lived_objects()  # torch's objects: out of the collector's full scans
         return pol
 
-    def controller(self, policy: str, initial_omega: float) -> tuple[AvatarController, object]:
+    def controller(self, policy: str, initial_omega: float) -> tuple[AvatarController, "Policy"]:
         """(a new controller of ``policy``, the policy); one that declares ``CONTINUE`` continues
         from the last controller of the same policy."""
         pol = self.load(policy)
