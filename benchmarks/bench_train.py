@@ -57,13 +57,14 @@ def bench_step(policy: str, steps: int) -> None:
 
     from chronos_py.core import graphs
     from chronos_py.core.avatars import NaiveController
+    from chronos_py.core.controller import Capability, supports
     from chronos_py.core.kuramoto import coupling_matrix
     from chronos_py.policy.runtime import load_policy
 
     torch.set_num_threads(1)
     pol = load_policy(policy)
     ctrl = pol.make_controller()
-    if hasattr(ctrl, "bind_coupling"):
+    if supports(ctrl, Capability.COUPLING):
         ctrl.bind_coupling(coupling_matrix(graphs.with_avatar(graphs.ring(5)), 0.25, "none"))
     ph = _phases(steps)
     obs = np.r_[np.ones(5, bool), False]

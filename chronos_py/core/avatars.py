@@ -26,36 +26,6 @@ ACTIONS: np.ndarray = np.round(np.linspace(-0.5, 0.5, 11), 10)
 OMEGA_BOUNDS: tuple[float, float] = (-15.0, 15.0)
 QFunction = Callable[[np.ndarray], np.ndarray]
 
-#: optional capabilities a controller declares in its ``capabilities`` (never probed by name):
-#: ``bind_coupling(K)`` - it needs the coupling matrix (graph and its own gains) before stepping;
-#: ``continue_from(previous)`` - the same people's next trial may start from a previous
-#: controller's estimates
-BIND_COUPLING = "bind_coupling"
-CONTINUE_FROM = "continue_from"
-CAPABILITIES: frozenset[str] = frozenset({BIND_COUPLING, CONTINUE_FROM})
-
-
-@runtime_checkable
-class AvatarController(Protocol):
-    """What every avatar controller is: ``reset(batch)``, ``step(theta (B, n), observed, dt) ->
-    omega_a (B,)`` (rad/s), its current ``omega_a`` and the optional ``capabilities`` it declares
-    (a subset of :data:`CAPABILITIES`; each names a method the controller then has)."""
-
-    capabilities: frozenset[str]
-    omega_a: np.ndarray
-
-    def reset(self, batch: int) -> None: ...
-
-    def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray: ...
-
-
-def has_capability(controller, name: str) -> bool:
-    """Whether ``controller`` declares capability ``name`` (see :data:`CAPABILITIES`)."""
-    if name not in CAPABILITIES:
-        raise ValueError(f"unknown controller capability {name!r} (known: {', '.join(sorted(CAPABILITIES))})")
-    return name in getattr(controller, "capabilities", frozenset())
-
-
 def ca_observation(theta_avatar: np.ndarray, theta_others: np.ndarray, observed: np.ndarray,
                    omega_avatar: np.ndarray) -> np.ndarray:
     """The CA state xi (B, 3) float32 = [arg q_a (rad), 1 - |q_a|, omega_a (rad/s)].

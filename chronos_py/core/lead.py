@@ -133,8 +133,6 @@ class LeadSeekingController:
     trial of the same people with :meth:`continue_from`.
     """
 
-    capabilities: frozenset[str] = frozenset({"continue_from"})
-
     def __init__(self, params: LeadParams = LeadParams(), bounds: tuple[float, float] = OMEGA_BOUNDS,
                  initial_omega: float = 0.0, law=None):
         self.params = params.validate()

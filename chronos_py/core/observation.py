@@ -67,12 +67,6 @@ class EstimatedObservation:
         self.params = params
         self.omega_a = np.zeros(1)
 
-    @property
-    def capabilities(self) -> frozenset[str]:
-        """The wrapped controller's need of the coupling matrix (forwarded); no carry-over: the
-        estimates restart with the wrapper."""
-        return frozenset({BIND_COUPLING}) & getattr(self.inner, "capabilities", frozenset())
-
     def bind_coupling(self, K: np.ndarray) -> None:
         """Forwarded to the wrapped controller (declared only when it takes the matrix)."""
         self.inner.bind_coupling(K)

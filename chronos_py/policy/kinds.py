@@ -43,7 +43,6 @@ the metadata field ``plan_params`` (:class:`chronos_py.core.planner.PlanParams`)
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import ClassVar
 
 import numpy as np
 
@@ -185,11 +184,17 @@ class HistoryCAController:
 def make_controller(kind: str, module, actions: np.ndarray,
                     bounds: tuple[float, float], contract: dict | None = None,
                     initial_omega: float = 0.0, lead_params: dict | None = None,
-                    plan_params: dict | None = None) -> AvatarController:
+                    plan_params: dict | None = None,
+                    lead_dqn_params: dict | None = None) -> AvatarController:
     """The avatar controller for a policy of ``kind``.
 
     ``module`` is the policy's module as a numpy callable (B, input_dim) -> (B, output_dim): the
-    Q-values of a DQN kind, the frequency omega_a (rad/s) of a law kind."""
+    Q-values of a DQN kind (and of ``ca_dqn_lead_v1``), the frequency omega_a (rad/s) of a law
+    kind."""
+    if kind == KIND_DQN_LEAD:
+        m = _dqn_lead()
+        return m.LeadDQNController(m.LeadDQNParams.from_dict(lead_dqn_params or {}), module,
+                                   bounds=bounds, initial_omega=initial_omega)
     if kind == KIND_PLAN:
         from chronos_py.core.planner import PlanningController, PlanParams
 

@@ -35,6 +35,7 @@ import numpy as np
 
 from chronos_py.core.angles import wrap
 from chronos_py.core.avatars import OMEGA_BOUNDS
+from chronos_py.core.controller import Capability
 from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 
@@ -157,7 +158,7 @@ class LeadDQNController:
                           for k in self._STATE}}
         self.reset(len(previous.action))
 
-    capabilities: frozenset[str] = frozenset({"bind_coupling", "continue_from"})
+    capabilities = frozenset({Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES})
 
     _STATE = ("_action", "_r_fast", "_r_slow", "_vel", "_watched")
 

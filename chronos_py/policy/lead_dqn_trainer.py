@@ -208,7 +208,10 @@ def run_episode(cfg: LeadDQNConfig, g: GroupBatch, q_net: nn.Module | None, eps:
 
 class _NoRebind:
     """The MultiController with the CA's coupling bound to the groups' own matrices (not the twin
-    batch's): simulate_group binds K (2B, ...) to every part that takes it."""
+    batch's): simulate_group binds K (2B, ...) to every part that takes it, so this wrapper
+    declares no capability."""
+
+    capabilities = frozenset()
 
     def __init__(self, inner: MultiController, ca: LeadDQNController, K: np.ndarray):
         self.inner, self.ca, self.K = inner, ca, K

@@ -3,7 +3,7 @@
     from chronos_py.policy import load_policy
     policy = load_policy("ca_dqn.pt")            # a path, or a bare name bundled in policies/
     out = policy.forward(x)                       # x (B, input_dim) -> (B, output_dim) np.float32
-    q = policy.q_values(xi)                       # DQN kinds only: xi (B, input_dim) -> (B, 11)
+    q = policy.q_values(xi)                       # not the law kinds: xi (B, input_dim) -> (B, A)
     ctrl = policy.make_controller()               # an AvatarController: reset/step
 
 The file is loaded first (a corrupt or non-TorchScript ``.pt`` is refused as such), then its
@@ -130,7 +130,7 @@ def validate_metadata(meta: object, where: Path) -> dict:
 @dataclass
 class Policy:
     """A loaded policy. ``forward(x)`` maps (B, input_dim) -> (B, output_dim) float32 (numpy):
-    Q-values for a DQN kind (also :meth:`q_values`), frequencies omega_a (rad/s) for a law kind."""
+    Q-values for the DQN kinds (also :meth:`q_values`), frequencies omega_a (rad/s) for a law kind."""
 
     path: Path
     module: object  # torch.jit.ScriptModule
@@ -185,9 +185,9 @@ class Policy:
             return self.module(torch.from_numpy(np.ascontiguousarray(a))).numpy()
 
     def q_values(self, xi: np.ndarray) -> np.ndarray:
-        """Q-values (B, 11) float32 for the actions in order, for the states ``xi`` (B, input_dim)
-        of a DQN kind; a law kind's module gives frequencies, not Q-values (use :meth:`forward`)."""
-        if self.kind not in DQN_KINDS:
+        """Q-values (B, output_dim) float32 for the actions in order, for the states ``xi``
+        (B, input_dim); a law kind's module gives frequencies, not Q-values (use :meth:`forward`)."""
+        if self.kind in LAW_KINDS:
             raise TypeError(f"policy {self.name}: a {self.kind} module returns frequencies omega_a "
                             f"(rad/s), not Q-values; use forward()")
         return self.forward(xi)

@@ -91,12 +91,6 @@ class MultiController:
             c.reset(n)
             self.omega_a[sl] = c.omega_a
 
-    @property
-    def capabilities(self) -> frozenset[str]:
-        """``bind_coupling`` when any part declares it (forwarded to those parts)."""
-        need = any(has_capability(c, BIND_COUPLING) for c, _ in self.parts)
-        return frozenset({BIND_COUPLING}) if need else frozenset()
-
     def bind_coupling(self, K: np.ndarray) -> None:
         """Pass the coupling matrix ((n, n), or (B, n, n) sliced by rows) to parts that take it."""
         K = np.asarray(K)

@@ -16,8 +16,10 @@ from chronos_py.core.lead import LeadParams
 from chronos_py.core.planner import PlanParams
 from chronos_py.policy import load_policy
 from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
-from chronos_py.policy.kinds import (DQN_KINDS, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PAPER,
-                                     KIND_PLAN, KINDS, LAW_KINDS)
+from chronos_py.policy.kinds import (KIND_DQN_LEAD, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC,
+                                     KIND_PAPER, KIND_PLAN, KINDS, LAW_KINDS)
+from chronos_py.policy.lead_dqn import LeadDQNParams
+from chronos_py.policy.lead_dqn_trainer import DuelingQ
 from chronos_py.policy.network import QNetwork
 from chronos_py.server.avatar import AvatarHost
 from chronos_py.server.trial import AvatarSpec
@@ -32,6 +34,7 @@ KIND_CAPABILITIES = {
     KIND_LEAD: {Capability.CONTINUE, Capability.ROW_MASKS, Capability.FEATURES},
     KIND_LEAD_SYNC: {Capability.CONTINUE, Capability.ROW_MASKS, Capability.FEATURES},
     KIND_PLAN: {Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES},
+    KIND_DQN_LEAD: {Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES},
 }
 
 
@@ -48,10 +51,13 @@ def _write(tmp_path, kind):
         params = LeadParams(sync_gate=1.0 if kind == KIND_LEAD_SYNC else 0.0, warmup_s=0.05)
         extra = {"lead_params": params.to_dict()}
         module = lead_law_module(kind, params.gain)
-    else:
+    elif kind == KIND_PLAN:
         params = PlanParams(warmup_s=0.0)
         extra = {"plan_params": params.to_dict()}
         module = lead_law_module(kind, params.gain)
+    else:
+        extra = {"lead_dqn_params": LeadDQNParams().to_dict()}
+        module = DuelingQ()
     meta = build_metadata(kind=kind, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
                           training_config={}, seed=0, name=kind, input_contract=contract, **extra)
     path, _ = save_policy(module, tmp_path / f"{kind}.pt", meta)
@@ -88,6 +94,8 @@ def _exercise(make, B, n_h, rng, steps=8):
         nxt = make()
         nxt.continue_from(ctrl)
         nxt.reset(B)
+        if supports(nxt, Capability.COUPLING):
+            nxt.bind_coupling(_coupling(B, n_h))
         assert np.all(np.isfinite(nxt.step(theta, mask, 0.01)))
 
 
@@ -121,10 +129,9 @@ def test_forward_names_what_the_module_returns(tmp_path, kind):
     pol = load_policy(_write(tmp_path, kind))
     x = np.zeros((3, pol.input_dim), np.float32)
     assert pol.forward(x).shape == (3, pol.output_dim)
-    if kind in DQN_KINDS:
+    if kind not in LAW_KINDS:
         np.testing.assert_array_equal(pol.q_values(x), pol.forward(x))
     else:
-        assert kind in LAW_KINDS
         with pytest.raises(TypeError, match="frequencies"):
             pol.q_values(x)
 
