@@ -300,4 +300,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from chronos_py.cli.lifecycle import end_process
+
+    end_process(main())  # not sys.exit: see end_process (Zenoh's native threads at finalization)

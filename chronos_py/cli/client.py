@@ -157,6 +157,16 @@ def check_device(spec: str, leap_range: str = "-150,150", leap_hand: str = "any"
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the program; returns its exit code. As the program itself (``argv`` None) the process
+    ends there once everything is closed (:func:`chronos_py.cli.lifecycle.end_process`)."""
+    rc = _main(argv)
+    if argv is None:
+        from chronos_py.cli.lifecycle import end_process
+        end_process(rc)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.check:

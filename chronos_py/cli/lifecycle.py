@@ -19,7 +19,7 @@ import socket
 import sys
 import threading
 import time
-from typing import Callable, Sequence
+from typing import Callable, NoReturn, Sequence
 
 log = logging.getLogger("chronos.lifecycle")
 
@@ -134,3 +134,21 @@ def die_with_parent(parent_pid: int, on_orphan: Callable[[], None], *, poll_s: f
     t = threading.Thread(target=watch, name="parent-watch", daemon=True)
     t.start()
     return t
+
+
+def end_process(rc: int) -> NoReturn:
+    """End the process with ``rc`` once every resource of the session is closed.
+
+    Zenoh's runtime threads are native (Rust) threads that outlive ``session.close()`` and cannot
+    be joined, and a daemon thread may still be inside a Zenoh call (a subscriber's ``recv``) when
+    its join times out. If the interpreter finalizes while such a thread re-enters Python, glibc
+    aborts the forced unwind of that thread ("FATAL: exception not rethrown", exit -6) and the
+    session's exit code is lost. Everything is closed by now (the program's ``finally`` blocks), so the
+    streams are flushed and the process ends without finalizing the interpreter."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe: nothing more can be said there
+            pass
+    os._exit(rc)

@@ -252,29 +252,13 @@ def _free_summary_line(summary, coord) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Run chronos-server; returns its exit code. As the program itself (``argv`` None: the
-    console script or ``python -m``) the process ends here, see :func:`_end_process`."""
+    console script or ``python -m``) the process ends there, see
+    :func:`chronos_py.cli.lifecycle.end_process`."""
     rc = _main(argv)
     if argv is None:
-        _end_process(rc)
+        from chronos_py.cli.lifecycle import end_process
+        end_process(rc)
     return rc
-
-
-def _end_process(rc: int) -> None:
-    """End the process with ``rc`` once every resource of the session is closed.
-
-    Zenoh's runtime threads are native (Rust) threads that outlive ``session.close()`` and cannot
-    be joined, and a daemon thread may still be inside a Zenoh call (a subscriber's ``recv``) when
-    its join times out. If the interpreter finalizes while such a thread re-enters Python, glibc
-    aborts the forced unwind of that thread ("FATAL: exception not rethrown", exit -6) and the
-    session's exit code is lost. Everything is closed by now (``_main``'s ``finally``), so the
-    streams are flushed and the process ends without finalizing the interpreter."""
-    logging.shutdown()
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):  # a closed pipe: nothing more can be said there
-            pass
-    os._exit(rc)
 
 
 def _main(argv: list[str] | None) -> int:

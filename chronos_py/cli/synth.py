@@ -48,6 +48,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run the program; returns its exit code. As the program itself (``argv`` None) the process
+    ends there once everything is closed (:func:`chronos_py.cli.lifecycle.end_process`)."""
+    rc = _main(argv)
+    if argv is None:
+        from chronos_py.cli.lifecycle import end_process
+        end_process(rc)
+    return rc
+
+
+def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s chronos-synth %(levelname)s %(message)s")

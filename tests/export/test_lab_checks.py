@@ -12,6 +12,7 @@ from pathlib import Path
 import pytest
 
 from chronos_py.resources import bundled_names, data_dir, find
+from chronos_py.policy import DEFAULT_CA_POLICY
 
 PY = [sys.executable, "-m"]
 
@@ -25,7 +26,7 @@ def test_chronos_check_bundled_demo_prints_schedule_and_timing():
     res = run("chronos_py.cli.check", "demo")
     assert res.returncode == 0, res.stderr
     out = res.stdout
-    assert "policy ca: ca_dqn.pt loaded (ca_dqn_v1" in out
+    assert f"policy ca: {DEFAULT_CA_POLICY} loaded (ca_dqn_lead_v1" in out
     assert "schedule: 6 trials" in out
     rows = [ln.split() for ln in out.splitlines() if ln[:4].strip().isdigit()]
     assert [r[0] for r in rows] == [str(i) for i in range(6)] and rows[0][2] == "Solo"
@@ -46,7 +47,7 @@ def test_chronos_check_one_line_per_problem(tmp_path):
     assert all(ln.startswith(f"chronos-check: {bad}:") for ln in lines)
     assert any("timing.trial_s" in ln for ln in lines) and any("seed" in ln for ln in lines)
     missing = tmp_path / "missing_policy.yaml"
-    missing.write_text(text.replace("file: ca_dqn.pt", "file: ca_nowhere.pt"))
+    missing.write_text(text.replace(f"file: {DEFAULT_CA_POLICY}", "file: ca_nowhere.pt"))
     res = run("chronos_py.cli.check", str(missing))
     (line,) = res.stderr.strip().splitlines()
     assert res.returncode == 2 and "policies.ca" in line and "ca_nowhere.pt" in line

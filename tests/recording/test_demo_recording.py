@@ -10,6 +10,7 @@ from mcap.reader import make_reader
 from chronos_py.recording import RecordingReader
 from chronos_py.recording.topics import TOPICS
 from chronos_py.resources import data_dir
+from chronos_py.policy import DEFAULT_CA_POLICY
 
 
 def test_demo_recording_is_complete_and_every_record_decodes(demo_recording):
@@ -33,7 +34,7 @@ def test_demo_recording_metadata_names_the_files_it_ran(demo_recording):
     assert r.metadata["protocol"]["yaml"] == proto.read_text()
     assert r.metadata["protocol"]["sha256"] == hashlib.sha256(proto.read_bytes()).hexdigest()
     policies = json.loads(r.metadata["policies"]["json"])
-    assert policies["ca"]["file"] == "ca_dqn.pt"
-    shipped = data_dir("policies") / "ca_dqn.pt"
+    assert policies["ca"]["file"] == DEFAULT_CA_POLICY
+    shipped = data_dir("policies") / DEFAULT_CA_POLICY
     assert policies["ca"]["sha256"] == hashlib.sha256(shipped.read_bytes()).hexdigest()
     assert json.loads(r.metadata["roster"]["json"])["expected"] == [1, 2, 3, 4, 5]
