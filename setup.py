@@ -9,7 +9,7 @@ setup(
     packages=find_packages(include=["chronos_py", "chronos_py.*"])
     + [f"chronos_py._bundled.{k}" for k in BUNDLED],
     package_dir={f"chronos_py._bundled.{k}": k for k in BUNDLED},
-    package_data={**{f"chronos_py._bundled.{k}": ["*.yaml", "*.json", "*.pt", "*.csv", "*.md"] for k in BUNDLED},
+    package_data={**{f"chronos_py._bundled.{k}": ["*.yaml", "*.json", "*.pt", "*.md"] for k in BUNDLED},
                   "chronos_py.console": ["static/*.html", "static/*.js", "static/*.css",
                                          "static/p/*.html", "static/p/*.js", "static/p/*.css"]},
     include_package_data=False,

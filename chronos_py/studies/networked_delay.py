@@ -53,9 +53,9 @@ CONDITIONS: tuple[str, ...] = ("P", "CA", "NA")
 #: (condition, baseline) pairs tested one-sided "condition > baseline"
 COMPARISONS: tuple[tuple[str, str], ...] = (("CA", "P"), ("CA", "NA"), ("NA", "CA"), ("NA", "P"))
 SOURCES: tuple[str, ...] = ("recorded", "hilbert")
-#: ``--policy auto`` tries these bundled policies first: the delay-robust avatar trained on the
-#: server's phase estimates (docs/policies.md): the model-predictive one, then the lead law
-AUTO_PREFERRED: tuple[str, ...] = (DEFAULT_CA_POLICY, "ca_plan_obs.pt", "ca_lead_obs.pt")
+#: ``--policy auto`` tries these bundled policies first: the default CA (the learned lead-choosing
+#: DQN), then the model-predictive opt-in (docs/policies.md)
+AUTO_PREFERRED: tuple[str, ...] = (DEFAULT_CA_POLICY, "ca_plan_obs.pt")
 #: bundled policies tried by ``--policy auto`` after any policy of the delay-robust kind
 AUTO_FALLBACK: tuple[str, ...] = ("ca_dqn.pt", "ca_dqn_paper.pt")
 
@@ -67,9 +67,9 @@ class SessionFailed(RuntimeError):
 # ---- inputs ----------------------------------------------------------------------------------
 def pick_policy(choice: str = "auto") -> tuple[Path, str]:
     """The policy file to test and why. ``auto``: :data:`AUTO_PREFERRED` if bundled, else the
-    first bundled policy (by name) of a delay-robust kind, ``ca_plan_v1`` before ``ca_lead_v1`` before
-    ``ca_lead_sync_v1`` before ``ca_dqn_hist_v1``, else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
-    from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PLAN
+    first bundled policy (by name) of a delay-robust kind, ``ca_dqn_lead_v1`` before ``ca_plan_v1``,
+    else ``ca_dqn.pt``, else ``ca_dqn_paper.pt``."""
+    from chronos_py.policy.kinds import KIND_DQN_LEAD, KIND_PLAN
     from chronos_py.policy import load_policy
 
     if choice != "auto":
@@ -85,15 +85,15 @@ def pick_policy(choice: str = "auto") -> tuple[Path, str]:
             kinds.setdefault(json.loads(pt.with_suffix(".json").read_text()).get("kind"), pt)
         except (OSError, ValueError):
             continue
-    for kind in (KIND_PLAN, KIND_LEAD, KIND_LEAD_SYNC, KIND_HISTORY):
+    for kind in (KIND_DQN_LEAD, KIND_PLAN):
         if kind in kinds:
             load_policy(kinds[kind])  # must load (metadata checked against the module)
             return kinds[kind], f"auto: bundled policy of the delay-robust kind {kind}"
     for name in AUTO_FALLBACK:
         if (folder / name).exists():
             return folder / name, f"auto: no bundled delay-robust policy, fell back to {name}"
-    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kinds {KIND_PLAN}, {KIND_LEAD}, {KIND_LEAD_SYNC}, "
-                            f"{KIND_HISTORY}, {', '.join(AUTO_FALLBACK)})")
+    raise FileNotFoundError(f"no CA policy bundled in policies/ (looked for kinds {KIND_DQN_LEAD}, {KIND_PLAN}, "
+                            f"{', '.join(AUTO_FALLBACK)})")
 
 
 def policy_info(path: Path) -> dict:
