@@ -43,7 +43,7 @@ _ITEM_SUFFIX = {"participants": ".yaml", "policies": ".pt", "protocols": ".yaml"
 
 
 def bundled_names(kind: Kind) -> list[str]:
-    """The bare names of the bundled items of ``kind`` (e.g. ``ca_plan`` for ``ca_plan.pt``)."""
+    """The bare names of the bundled items of ``kind`` (e.g. ``ca_dqn_lead`` for ``ca_dqn_lead.pt``)."""
     suffix = _ITEM_SUFFIX[kind]
     return sorted(f.stem for f in data_dir(kind).iterdir()
                   if f.is_file() and f.suffix == suffix and not f.name.startswith("."))

@@ -3,7 +3,7 @@
 # and the loop lag L, over the last 120 s), simulates that model 60 s ahead under the naive avatar
 # and under each candidate lead, and leads by the one predicted best (or stays naive). It is not
 # told the humans' delay; it is told the graph and its own coupling.
-# This is ca_plan.yaml for what the server shows the avatar: Algorithm 1's 40 Hz estimates (phase
+# Settings for what the server shows the avatar (the exact-phase variant, ca_plan, is retired to research/): Algorithm 1's 40 Hz estimates (phase
 # error ~0.3 rad std, much of it a function of the phase itself). So: samples every 0.05 s (two
 # ticks), instrumental variables 0.1 s back (the estimate's error is in both the velocity and the
 # regressors at the same time), one gain for every ball a human sees, the avatar's included (the
@@ -13,7 +13,7 @@
 # Reproduce: chronos-train --config policies/ca_plan_obs.yaml --out policies/ca_plan_obs.pt
 # Nothing is trained by gradient or search: the model is fitted online. Offline, one of the
 # candidate settings below is picked by the lead trainer's fitness (mean gain in <r_net> over the
-# naive avatar, losses counted 4x) on fresh random groups drawn like ca_lead.yaml's (5 or 7
+# naive avatar, losses counted 4x) on fresh random groups drawn like the lead trainer's (5 or 7
 # humans, ring or complete, per-edge gain 0.1-2 rad/s, the group's delay U[0, 0.3] s plus
 # U[-0.05, 0.05] s per human), never on the literature groups.
 algorithm: plan

@@ -55,7 +55,7 @@ DEFAULT_LEADS = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2, 1.4, 1.6)
 class PlanParams:
     """Parameters of :class:`PlanningController` (all scalars)."""
 
-    gain: float = 5.3            # 1/s: tracking gain of the lead law (ca_lead.pt's)
+    gain: float = 5.3            # 1/s: tracking gain of the lead law (the CEM-searched one)
     sample_s: float = 0.025      # s: sampling of the observed history (rounded to whole steps)
     window_s: float = 120.0      # s: identification window
     warmup_s: float = 30.0       # s: naive avatar before the first plan

@@ -48,7 +48,7 @@ FEATURE_NAMES: tuple[str, ...] = (
     "log10(response_gain+0.01)", "log10(avatar_gain)", "human_degree/n", "watched", "snr>=1",
 ) + tuple(f"regime_{i}" for i in range(N_ACTIONS))
 N_FEATURES = len(FEATURE_NAMES)
-#: the lag estimator's settings: ca_lead_obs's, searched for the server's Algorithm 1 estimates
+#: the lag estimator's settings, searched (by the lead trainer's CEM) for the server's Algorithm 1 estimates
 ESTIMATOR_DEFAULTS = dict(dither=0.376, dither_response=0.0643, dither_min=0.0881, min_snr=0.186,
                           dither_period_s=0.931, response_time_s=10.9, warmup_s=5.0, max_lag_s=0.6,
                           hold_implausible=1.0)

@@ -1,6 +1,6 @@
 """Validation of the model-predictive avatar (``ca_plan_v1``) on fresh random training groups.
 
-    chronos-train --config policies/ca_plan.yaml --out policies/ca_plan.pt
+    chronos-train --config policies/ca_plan_obs.yaml --out policies/ca_plan_obs.pt
 
 The planner has no weights: it fits its model of the group online (``chronos_py.core.planner``).
 What is chosen offline is one of a few settings (``candidates``: overrides of
