@@ -8,12 +8,15 @@ coupling normalization, the training config, seed, git commit, evaluation summar
 :class:`chronos_py.policy.trainer.TrainConfig` (``env:`` the fields of
 :class:`chronos_py.policy.env.EnvConfig`); ``--seed`` / ``--episodes`` override them.
 
-A YAML with ``algorithm: cem_lead`` trains the delay-compensating avatar (kind ``ca_lead_v1``, or
-``ca_lead_sync_v1`` with the synchrony gate,
-:mod:`chronos_py.policy.lead_trainer`) by the cross-entropy method instead
-(``--episodes`` then overrides the number of generations):
+``algorithm: dqn_lead`` trains the default CA, the lead-choosing DQN
+(:mod:`chronos_py.policy.lead_dqn_trainer`; ``--episodes`` overrides its iterations), and
+``algorithm: plan`` picks the model-predictive avatar's setting
+(:mod:`chronos_py.policy.plan_trainer`):
 
-    chronos-train --config policies/ca_lead.yaml --out policies/ca_lead.pt
+    chronos-train --config policies/ca_dqn_lead.yaml --out out/ca_dqn_lead.pt --curves out/curves.csv
+
+``algorithm: cem_lead`` (the lead-law search of the retired ``ca_lead*`` policies) is refused
+with a pointer to ``research/cem_lead.py``.
 """
 
 from __future__ import annotations
@@ -27,7 +30,6 @@ import yaml
 
 
 def load_config(path: str | Path, **overrides):
-    from chronos_py.policy.lead_trainer import LeadTrainConfig
     from chronos_py.policy.trainer import TrainConfig
 
     p = Path(path)
@@ -59,14 +61,8 @@ def load_config(path: str | Path, **overrides):
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{p}: {exc}") from None
     if raw.get("algorithm") == "cem_lead":
-        if overrides.get("episodes") is not None:
-            overrides["generations"] = overrides.pop("episodes")
-        overrides.pop("episodes", None)
-        raw.update({k: v for k, v in overrides.items() if v is not None})
-        try:
-            return LeadTrainConfig.from_dict(raw)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"{p}: {exc}") from None
+        raise ValueError(f"{p}: algorithm cem_lead (the lead-law search of the retired ca_lead "
+                         "policies) is not in the package; run research/cem_lead.py (research/README.md)")
     raw.update({k: v for k, v in overrides.items() if v is not None})
     try:
         return TrainConfig.from_dict(raw)
@@ -101,7 +97,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"chronos-train: error: {exc}", file=sys.stderr)
         return 2
     from chronos_py.policy.export import build_metadata, save_policy
-    from chronos_py.policy.lead_trainer import LeadTrainConfig
     from chronos_py.policy.trainer import train, write_curves
 
     from chronos_py.policy.plan_trainer import PlanTrainConfig
@@ -112,8 +107,6 @@ def main(argv: list[str] | None = None) -> int:
         return _train_dqn_lead(cfg, out, progress=not args.no_progress, curves=args.curves)
     if isinstance(cfg, PlanTrainConfig):
         _train_plan(cfg, out)
-    elif isinstance(cfg, LeadTrainConfig):
-        _train_lead(cfg, out, progress=not args.no_progress)
     else:
         res = train(cfg, progress=not args.no_progress)
         summary = {"episodes": len(res.curves), "transitions": res.transitions,
@@ -179,33 +172,6 @@ def _train_plan(cfg, out: Path) -> None:
                                                             if k not in ("candidate", "per_size")}}
                for t in res.table])
     print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({len(res.table)} candidates)",
-          file=sys.stderr)
-
-
-def _train_lead(cfg, out: Path, progress: bool) -> None:
-    """CEM search of the lead parameters; writes the .pt (kind ``ca_lead_v1``, or ``ca_lead_sync_v1``
-    when ``fixed`` turns the synchrony gate on), the .json and a generation log CSV."""
-    from chronos_py.core.avatars import OMEGA_BOUNDS
-    from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
-    from chronos_py.policy.kinds import KIND_LEAD, KIND_LEAD_SYNC
-    from chronos_py.policy.lead_trainer import train_lead
-    from chronos_py.studies.common import write_csv
-
-    res = train_lead(cfg, progress=progress, log=lambda m: print(m, file=sys.stderr))
-    params = res.params.to_dict()
-    summary = {"generations": len(res.history), "population": cfg.population,
-               "groups_per_generation": cfg.groups_per_generation,
-               "episode_seconds": cfg.episode_seconds, "wall_seconds": round(res.wall_seconds, 2),
-               "last_generation": res.history[-1] if res.history else None}
-    kind = KIND_LEAD_SYNC if params.get("sync_gate", 0.0) > 0 else KIND_LEAD
-    meta = build_metadata(kind=kind, dt=cfg.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
-                          training_config=cfg.to_dict(), seed=cfg.seed, name=out.stem,
-                          training_summary=summary, lead_params=params)
-    save_policy(lead_law_module(kind, params["gain"]), out, meta)
-    rows = [{k: v for k, v in h.items() if k != "mean"} | {f"mean_{k}": v for k, v in h["mean"].items()}
-            for h in res.history]
-    write_csv(out.with_suffix(".curves.csv"), rows)
-    print(f"chronos-train: wrote {out} in {res.wall_seconds:.1f} s ({len(res.history)} generations)",
           file=sys.stderr)
 
 

@@ -1,14 +1,10 @@
-"""Train the delay-compensating avatar (kind ``ca_lead_v1``) by the cross-entropy method.
+"""The random training groups of the model-predictive avatar's trainer, and their config.
 
-    chronos-train --config policies/ca_lead.yaml --out policies/ca_lead.pt
-
-What is trained: the parameters of :class:`chronos_py.core.lead.LeadParams` (tracking gain,
-dither amplitude and period, averaging time of the lag estimate, lead per unit of Omega * L, the
-coupling scale above which the lead shrinks, the lead's time constant). Why not a DQN: the
-paper's DQN acts every 10 ms on a myopic reward (gamma = 0.9 per step, a 0.1 s horizon), while
-leading a late-seeing group pays off over seconds; the DQN trained with delays
-(``ca_dqn_delay``) did not learn to lead enough (docs/policies.md). A low-dimensional adaptive law
-searched on the objective itself does.
+:class:`LeadTrainConfig` and :func:`draw_groups` / :func:`simulate_on_groups` are what
+``chronos_py.policy.plan_trainer`` validates the planner's settings on. The config also carries the
+fields of the cross-entropy search of the lead law's parameters (``algorithm: cem_lead``), which
+trained the retired ``ca_lead*`` policies; that search lives outside the package,
+``research/cem_lead.py``.
 
 Training distribution (every generation draws fresh groups, the same for every candidate: common
 random numbers): ``n_humans`` humans on a ring or complete graph, per-edge gain log-uniform in
@@ -26,14 +22,13 @@ so a candidate is punished for every group where it does worse than the naive av
 
 from __future__ import annotations
 
-import time
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
 from chronos_py.core import graphs
 from chronos_py.core.fields import reject_unknown_fields
-from chronos_py.core.lead import LeadParams, LeadSeekingController
+from chronos_py.core.lead import LeadParams
 from chronos_py.core.observation import EstimatedObservation
 from chronos_py.core.simulation import simulate_group
 
@@ -63,7 +58,7 @@ OBSERVATIONS = ("true", "estimated")
 
 @dataclass
 class LeadTrainConfig:
-    """Every knob of the search (defaults: the shipped ``policies/ca_lead.yaml``)."""
+    """Every knob of the training groups and of the search (defaults: ``research/policies/ca_lead.yaml``)."""
 
     name: str = "ca_lead"
     algorithm: str = "cem_lead"
@@ -146,21 +141,6 @@ class LeadTrainConfig:
         return cfg
 
 
-def _to_unit(name: str, v: np.ndarray) -> np.ndarray:
-    scale, lo, hi = SEARCH_SPACE[name]
-    if scale == "log":
-        return (np.log(v) - np.log(lo)) / (np.log(hi) - np.log(lo))
-    return (np.asarray(v, float) - lo) / (hi - lo)
-
-
-def _from_unit(name: str, u: np.ndarray) -> np.ndarray:
-    scale, lo, hi = SEARCH_SPACE[name]
-    u = np.clip(u, 0.0, 1.0)
-    if scale == "log":
-        return np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
-    return lo + u * (hi - lo)
-
-
 @dataclass
 class TrainingGroups:
     """One generation's groups for one group size: K (G, n+1, n+1), means (G, n), etc."""
@@ -239,68 +219,3 @@ def simulate_on_groups(cfg: LeadTrainConfig, groups: TrainingGroups, controller,
     res = simulate_group(K, groups.theta0[group_of_row], freq, n_steps, cfg.dt, controller,
                          delay_steps=delay if delay.any() else None)
     return res.mean_r_net.reshape(copies, G)
-
-
-def evaluate_candidates(cfg: LeadTrainConfig, candidates: list[dict], groups: TrainingGroups,
-                        noise_seed: int) -> np.ndarray:
-    """<r_net> (P + 1, G): row 0 the naive avatar, then each candidate, on the same groups/noise."""
-    G = groups.K.shape[0]
-    P = len(candidates) + 1
-    naive = {"gain": 0.0, "dither": 0.0, "lead0": 0.0}
-    rows = [naive] + candidates
-    arrays = {}
-    for f in fields(LeadParams):
-        vals = [r.get(f.name, cfg.fixed.get(f.name, getattr(LeadParams(), f.name))) for r in rows]
-        arrays[f.name] = np.repeat(np.asarray(vals, float), G)
-    return simulate_on_groups(cfg, groups, LeadSeekingController(LeadParams(**arrays)), P, noise_seed)
-
-
-@dataclass
-class LeadTrainResult:
-    params: LeadParams
-    history: list
-    wall_seconds: float
-
-
-def train_lead(cfg: LeadTrainConfig, progress: bool = True, log=print) -> LeadTrainResult:
-    """Cross-entropy search over ``cfg.search`` (names of :data:`SEARCH_SPACE`); returns the final mean as the policy."""
-    t0 = time.perf_counter()
-    root = np.random.default_rng(cfg.seed)
-    names = list(cfg.search)
-    base = {**asdict(LeadParams()), **cfg.init_mean}
-    mean = np.array([float(_to_unit(k, np.asarray(base[k], float))) for k in names])
-    std = np.full(len(names), float(cfg.init_std))
-    n_elite = max(1, int(round(cfg.elite_fraction * cfg.population)))
-    history = []
-    for gen in range(cfg.generations):
-        g_rng, s_rng, n_rng = root.spawn(3)
-        units = mean + std * s_rng.standard_normal((cfg.population, len(names)))
-        units[0] = mean  # the current mean is always evaluated
-        units = np.clip(units, 0.0, 1.0)
-        cands = [{k: float(_from_unit(k, u[i])) for i, k in enumerate(names)} for u in units]
-        diffs = []
-        for n in cfg.n_humans:
-            count = max(1, cfg.groups_per_generation // len(cfg.n_humans))
-            groups = draw_groups(cfg, int(n), count, g_rng)
-            r = evaluate_candidates(cfg, cands, groups, int(n_rng.integers(2**31)))
-            diffs.append(r[1:] - r[0][None])
-        d = np.concatenate(diffs, axis=1)  # (population, groups)
-        fitness = d.mean(axis=1) + cfg.loss_weight * np.minimum(d, 0.0).mean(axis=1)
-        order = np.argsort(-fitness)
-        elite = units[order[:n_elite]]
-        history.append({"generation": gen, "best_fitness": float(fitness[order[0]]),
-                        "mean_candidate_fitness": float(fitness[0]),
-                        "mean_gain_over_naive": float(d[0].mean()),
-                        "worst_group_vs_naive": float(d[0].min()),
-                        "mean": {k: float(_from_unit(k, mean[i])) for i, k in enumerate(names)},
-                        "seconds": round(time.perf_counter() - t0, 1)})
-        if progress:
-            h = history[-1]
-            log(f"gen {gen}: best {h['best_fitness']:+.4f}, mean-candidate {h['mean_candidate_fitness']:+.4f} "
-                f"(gain over naive {h['mean_gain_over_naive']:+.4f}, worst {h['worst_group_vs_naive']:+.4f}) "
-                + " ".join(f"{k}={v:.3g}" for k, v in h["mean"].items()) + f" [{h['seconds']} s]")
-        mean = elite.mean(axis=0)
-        std = np.maximum(elite.std(axis=0), cfg.min_std)
-    final = {k: float(_from_unit(k, mean[i])) for i, k in enumerate(names)}
-    params = LeadParams(**{**asdict(LeadParams()), **cfg.fixed, **final}).validate()
-    return LeadTrainResult(params, history, time.perf_counter() - t0)

@@ -1,5 +1,6 @@
-"""ca_lead_v1: a real TorchScript lead law saved, loaded back and run as the avatar controller;
-the CEM trainer on a tiny budget; chronos-train on a cem_lead YAML."""
+"""ca_lead_v1 / ca_lead_sync_v1: a real TorchScript lead law saved, loaded back and run as the
+avatar controller (the law the default CA's lead regimes run); the training groups and their config.
+The lead-law search itself is tested in research/tests/."""
 
 import json
 
@@ -11,7 +12,7 @@ from chronos_py.core.angles import wrap
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
 from chronos_py.policy.kinds import KIND_LEAD
-from chronos_py.policy.lead_trainer import LeadTrainConfig, train_lead
+from chronos_py.policy.lead_trainer import LeadTrainConfig
 from chronos_py.policy.runtime import PolicyError, load_policy
 
 PARAMS = LeadParams(gain=1.5, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=1.0, lead0=0.3)
@@ -67,19 +68,6 @@ def test_missing_or_bad_lead_params_are_refused(tmp_path):
         load_policy(path)
 
 
-TINY = dict(generations=2, population=3, groups_per_generation=2, episode_seconds=3.0,
-            n_humans=[3], eval_seconds=0.0)
-
-
-def test_trainer_is_seeded_and_deterministic():
-    a = train_lead(LeadTrainConfig(**TINY), progress=False)
-    b = train_lead(LeadTrainConfig(**TINY), progress=False)
-    c = train_lead(LeadTrainConfig(**{**TINY, "seed": 12}), progress=False)
-    assert a.params == b.params
-    assert a.params != c.params
-    assert len(a.history) == 2 and all(np.isfinite(h["best_fitness"]) for h in a.history)
-
-
 def test_trainer_config_errors_name_the_field():
     with pytest.raises(ValueError, match="unknown LeadTrainConfig field"):
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "generatons": 3})
@@ -97,20 +85,11 @@ def test_trainer_config_errors_name_the_field():
         LeadTrainConfig.from_dict({"algorithm": "cem_lead", "motor_noise_std": [0.1]})
 
 
-def test_estimated_observation_training_searches_the_safeguards_and_repeats():
-    """observation: estimated puts Algorithm 1 between the humans and the avatar (and the naive
-    baseline); the safeguards named in ``search`` are searched; the run is deterministic; a
-    "true"-observation config draws exactly the groups it drew before the option existed."""
+def test_estimated_observation_groups_draw_the_true_groups_first():
+    """A "true"-observation config draws exactly the groups the estimated one draws before its
+    observation model."""
     from chronos_py.policy.lead_trainer import draw_groups
 
-    cfg = {**TINY, "observation": "estimated", "search": ["gain", "kappa", "dither_min", "min_snr"],
-           "init_mean": {"dither_min": 0.1, "min_snr": 2.0}}
-    a = train_lead(LeadTrainConfig(**cfg), progress=False)
-    b = train_lead(LeadTrainConfig(**cfg), progress=False)
-    assert a.params == b.params
-    assert set(a.history[-1]["mean"]) == {"gain", "kappa", "dither_min", "min_snr"}
-    assert (a.params.dither_min, a.params.min_snr) != (0.1, 2.0)  # moved from the initial mean
-    assert a.params.dither == LeadParams().dither  # not searched: the default
     g_true = draw_groups(LeadTrainConfig(), 5, 4, np.random.default_rng(3))
     g_est = draw_groups(LeadTrainConfig(observation="estimated"), 5, 4, np.random.default_rng(3))
     assert g_true.amp_pos is None and g_est.amp_pos.shape == (4, 5) and g_est.motor_noise.shape == (4,)
@@ -118,14 +97,13 @@ def test_estimated_observation_training_searches_the_safeguards_and_repeats():
     np.testing.assert_array_equal(g_true.theta0, g_est.theta0)
 
 
-@pytest.mark.integration
-def test_chronos_train_cem_lead_writes_a_loadable_policy(tmp_path, chronos_train):
-    proc, out = chronos_train({"algorithm": "cem_lead", **TINY})
-    assert proc.returncode == 0, proc.stderr
-    pol = load_policy(out)
-    assert pol.kind == KIND_LEAD
-    assert pol.metadata["training_summary"]["generations"] == 2
-    assert (tmp_path / "trained.curves.csv").read_text().count("\n") == 3
+def test_chronos_train_refuses_the_retired_cem_lead_algorithm(tmp_path):
+    from chronos_py.cli.train import load_config
+
+    cfg = tmp_path / "lead.yaml"
+    cfg.write_text("algorithm: cem_lead\n")
+    with pytest.raises(ValueError, match="research/cem_lead.py"):
+        load_config(cfg)
 
 
 def test_training_groups_share_a_delay_with_individual_spread():
@@ -195,15 +173,6 @@ def test_sync_gate_must_fit_the_kind_and_the_module_must_use_the_gate(tmp_path):
     path, _ = _save_sync(tmp_path, module=IgnoresGate())
     with pytest.raises(PolicyError, match="g \\* gain"):
         load_policy(path)
-
-
-def test_trainer_searches_the_gate_and_writes_its_kind(tmp_path):
-    cfg = {**TINY, "search": ["kappa", "sync_low", "sync_width", "sync_time_s"],
-           "fixed": {**LeadTrainConfig().fixed, "sync_gate": 1.0}}
-    res = train_lead(LeadTrainConfig(**cfg), progress=False)
-    assert res.params.sync_gate == 1.0
-    assert set(res.history[-1]["mean"]) == {"kappa", "sync_low", "sync_width", "sync_time_s"}
-    assert res.params.sync_low != LeadParams().sync_low  # moved by the search
 
 
 def test_outlier_groups_replace_one_member_and_keep_the_other_draws():
