@@ -1,7 +1,7 @@
 # Experimental delay-aware CA, kind ca_dqn_hist_v1: the network sees the paper's state now, 0.1 s
 # and 0.2 s ago (history_length 3, history_stride 10 steps). It does NOT meet the delay study's
 # target (see docs/policies.md); it is shipped so that the second policy kind exists as a real file.
-# Reproduce: chronos-train --config policies/ca_dqn_delay.yaml --out policies/ca_dqn_delay.pt
+# Reproduce: chronos-train --config research/policies/ca_dqn_delay.yaml --out research/policies/ca_dqn_delay.pt
 # As policies/ca_dqn.yaml except: humans' reaction delays ~ U[0, 0.3] s per human (not told to
 # the avatar), group centre frequency ~ U[2.5, 6] rad/s (with 0.3 s delays and 9 rad/s groups the
 # delayed coupling turns repulsive), reward r_tot2_perceived (r_tot^2 with the avatar's phase as

@@ -2,7 +2,7 @@
 # phase-locks a lead ahead of the group; the lead is kappa * omega_hat * L, where L is the loop lag
 # the avatar measures from the humans' response to a small phase dither, shrunk in strongly coupled
 # groups; the dither is kept just large enough for the humans' response to be measured.
-# Reproduce: chronos-train --config policies/ca_lead.yaml --out policies/ca_lead.pt
+# Reproduce: python research/cem_lead.py --config research/policies/ca_lead.yaml --out research/policies/ca_lead.pt
 # Trained by the cross-entropy method (chronos_py.policy.lead_trainer) on random groups (5 or 7
 # humans, ring or complete, per-edge gain 0.1-2 rad/s log-uniform, the avatar connected to all),
 # each human with its own reaction delay, the group's U[0, 0.3] s plus U[-0.05, 0.05] s per human,

@@ -1,7 +1,7 @@
 # Delay-compensating avatar, kind ca_lead_v1, trained on what a server-hosted avatar
 # sees: the humans' phases as Algorithm 1 estimates them from 40 Hz hand positions
 # A± cos(theta) + motor noise (chronos_py.core.observation), extrapolated inside each tick.
-# Reproduce: chronos-train --config policies/ca_lead_obs.yaml --out policies/ca_lead_obs.pt
+# Reproduce: python research/cem_lead.py --config research/policies/ca_lead_obs.yaml --out research/policies/ca_lead_obs.pt
 # Same law, training groups and fitness as policies/ca_lead.yaml (random groups, each human with
 # its own reaction delay the avatar is not told, fitness = gain in <r_net> over the naive avatar,
 # which sees the same estimates, losses counted 4x); the search also covers the estimate's

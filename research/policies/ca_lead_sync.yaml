@@ -5,7 +5,7 @@
 # tracking and its lead scaled by g = clip((sync_low + sync_width - r_bar) / sync_width, 0, 1),
 # r_bar the observed humans' order parameter averaged over sync_time_s. A group that already holds
 # itself together (r_bar high) gets exactly the naive avatar; a poorly synchronized one the full law.
-# Reproduce: chronos-train --config policies/ca_lead_sync.yaml --out policies/ca_lead_sync.pt
+# Reproduce: python research/cem_lead.py --config research/policies/ca_lead_sync.yaml --out research/policies/ca_lead_sync.pt
 # ca_lead.yaml's training groups, fitness and budget (random groups, 5 or 7 humans, ring or complete,
 # per-edge gain 0.1-2 rad/s, the group's reaction delay U[0, 0.3] s + U[-0.05, 0.05] s per human, not
 # told to the avatar; fitness = gain in <r_net> over the naive avatar, losses 4x; the avatar sees the

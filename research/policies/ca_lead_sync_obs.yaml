@@ -1,7 +1,7 @@
 # Delay-compensating avatar with a synchrony gate, kind ca_lead_sync_v1, trained on what a
 # server-hosted avatar sees: the humans' phases as Algorithm 1 estimates them from 40 Hz hand
 # positions A± cos(theta) + motor noise (chronos_py.core.observation), extrapolated inside each tick.
-# Reproduce: chronos-train --config policies/ca_lead_sync_obs.yaml --out policies/ca_lead_sync_obs.pt
+# Reproduce: python research/cem_lead.py --config research/policies/ca_lead_sync_obs.yaml --out research/policies/ca_lead_sync_obs.pt
 # The law of ca_lead_sync.yaml (ca_lead's lead, with its tracking and lead scaled by the synchrony
 # gate g); the training groups of ca_lead_sync.yaml (ca_lead's, plus half the groups a tight cluster
 # and one member who differs); the observation model and the searched safeguards (dither floor,

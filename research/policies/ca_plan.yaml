@@ -4,7 +4,7 @@
 # last 120 s), simulates that model 60 s ahead under the naive avatar and under each candidate
 # lead, and leads by the one predicted best (or stays naive). It is not told the humans' delay;
 # it is told the graph and its own coupling.
-# Reproduce: chronos-train --config policies/ca_plan.yaml --out policies/ca_plan.pt
+# Reproduce: chronos-train --config research/policies/ca_plan.yaml --out research/policies/ca_plan.pt
 # Nothing is trained by gradient or search: the model is fitted online. Offline, one of the
 # candidate settings below is picked by the lead trainer's fitness (mean gain in <r_net> over the
 # naive avatar, losses counted 4x) on fresh random groups drawn like ca_lead.yaml's (5 or 7
