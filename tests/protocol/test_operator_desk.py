@@ -282,3 +282,16 @@ def test_a_resumed_session_continues_after_repeats_and_skips(tmp_path):
     assert [i.subject_code for i in w2.records(ParticipantInfo)] == ["S-1"]  # every part is self-contained
     assert [i for i, e in events(w2, TrialEvent) if e == "stopped"] == [1, 3, 4, 5]
     assert m2.summary.status == "finished" and m2.summary.completed == 5
+
+
+def test_a_replaced_participant_resting_is_not_named_as_not_moving():
+    m = _machine()
+    w = World(m, still=(1, 2, 3, 4, 5), answer_with=lambda a: 0)
+    w.run()
+    replaced = {t.trial_index: t.setup.avatar.replaces for t in w.records(TrialEvent)
+                if t.event == "countdown" and t.setup is not None and t.setup.avatar is not None
+                and t.setup.avatar.replaces}
+    assert replaced, "the demo protocol has replacing conditions (CA-RC, CA-RF)"
+    for o in m.summary.outcomes:
+        expected = sorted({1, 2, 3, 4, 5} - {replaced.get(o.index)})
+        assert o.still == expected, (o.index, o.condition, o.still)
