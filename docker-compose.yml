@@ -8,7 +8,7 @@
 #
 # The server's port is published on the host's loopback only (127.0.0.1:7447): this demo runs
 # UNAUTHENTICATED (closed network; the server prints a loud banner saying so). For a lab network
-# with passwords and the per-participant ACL, see docs/deployment.md ("Access control").
+# with passwords and the per-participant ACL, see docs/security.md ("Access control").
 # No Docker engine runs on the machines this project is developed on: this file is validated
 # structurally by tests/deploy/test_compose.py (services, real CLI flags, volume, ports).
 

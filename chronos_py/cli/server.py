@@ -114,7 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "(default 10; each measurement is recorded on /lsl_clock)")
     p.add_argument("--secrets", default=None, metavar="FILE",
                    help="accounts for Zenoh user/password authentication and the router's per-participant "
-                        "access control (or $CHRONOS_SECRETS; docs/deployment.md); passwords are never "
+                        "access control (or $CHRONOS_SECRETS; docs/security.md); passwords are never "
                         "taken from the command line. Without it the server runs UNAUTHENTICATED")
     p.add_argument("--zenoh-log", default=None, metavar="FILTER",
                    help="route Zenoh's own log into this server's log with this filter (RUST_LOG syntax; "

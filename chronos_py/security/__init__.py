@@ -13,7 +13,7 @@
 * :mod:`~chronos_py.security.zlog` - Zenoh's own log in the server's log: failed logins and ACL
   denials, bounded.
 
-See docs/deployment.md.
+See docs/security.md.
 """
 
 from chronos_py.security.acl import build_router_acl, participant_rules

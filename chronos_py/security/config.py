@@ -48,7 +48,7 @@ UNAUTHENTICATED_BANNER = """\
 ##  Use this only on a closed lab network.                                ##
 ##  To require passwords and per-participant access control, give a       ##
 ##  secrets file: --secrets FILE (or CHRONOS_SECRETS=FILE);               ##
-##  see docs/deployment.md.                                               ##
+##  see docs/security.md.                                                 ##
 ##############################################################################"""
 
 

@@ -16,7 +16,7 @@ A secrets file is YAML (keep it mode 0600, outside the repository)::
 
 An account may also name ``cert_common_name``: with TLS client certificates (mutual TLS) the
 router then accepts that account only over a link whose client certificate has that common name
-(docs/deployment.md, "TLS").
+(docs/security.md, "TLS").
 
 The server reads the whole file (``chronos-server --secrets FILE`` or the ``CHRONOS_SECRETS``
 environment variable); a participant's machine only needs its own entry (the same format with a

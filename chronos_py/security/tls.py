@@ -14,7 +14,7 @@ client / synth         ``--tls-ca FILE`` (the CA that signed the server's certif
 =====================  ======================================================================
 
 :func:`security_mode` describes a session (authenticated, TLS, mutual TLS, ACL) for the
-recording's metadata and the end summary. See docs/deployment.md ("TLS").
+recording's metadata and the end summary. See docs/security.md ("TLS").
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ _TLS = "transport/link/tls/"
 
 def add_tls_args(parser: argparse.ArgumentParser, role: str) -> None:
     """The TLS flags of ``role`` ("server" or "client")."""
-    g = parser.add_argument_group("TLS (with tls/HOST:PORT endpoints; docs/deployment.md)")
+    g = parser.add_argument_group("TLS (with tls/HOST:PORT endpoints; docs/security.md)")
     if role == "server":
         g.add_argument("--tls-cert", default=None, metavar="FILE", help="the server's certificate (PEM)")
         g.add_argument("--tls-key", default=None, metavar="FILE", help="the server certificate's private key (PEM)")

@@ -38,7 +38,7 @@ class LabCA:
 
 def make_lab_ca(folder: Path, server_names: tuple[str, ...] = ("localhost",),
                 server_ips: tuple[str, ...] = ("127.0.0.1",)) -> LabCA:
-    """The recipe of docs/deployment.md ("TLS"), with 2-day certificates."""
+    """The recipe of docs/security.md ("TLS"), with 2-day certificates."""
     if shutil.which("openssl") is None:
         pytest.skip("openssl is not installed")
     folder.mkdir(parents=True, exist_ok=True)

@@ -21,7 +21,7 @@ def test_reproduction_figures_exist_and_are_small():
 
 #: pages over the limit for now; each must be split into reference pages (and its history moved
 #: to docs/notes/), then taken off this list
-OVER_LIMIT = {"deployment.md"}
+OVER_LIMIT: set[str] = set()
 
 
 def test_reference_docs_and_notes_stay_small_and_local():
