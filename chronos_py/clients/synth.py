@@ -432,8 +432,9 @@ class SynthRunner:
         self._z = zenoh.open(self.cfg)
         try:
             if self.session_id is None:
-                from chronos_py.wire.discovery import find_session
-                self.session_id = find_session(self._z, wait_s=self.discover_wait_s, stop=self.stop_event)
+                from chronos_py.wire.discovery import find_session, has_account
+                self.session_id = find_session(self._z, wait_s=self.discover_wait_s, stop=self.stop_event,
+                                               secured=has_account(self.cfg))
                 log.info("joining session %s (the one live on the router)", self.session_id)
             s = self.session_id
             for pid in self.humans:

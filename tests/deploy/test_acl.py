@@ -167,3 +167,29 @@ def test_unauthenticated_mode_is_open_and_says_so(capsys):
     err = capsys.readouterr().err
     assert UNAUTHENTICATED_BANNER in err
     assert "closed lab network" in err
+
+
+def test_discovery_under_access_control_shows_only_own_session(secured):
+    """A participant account finds its session without being told the id (liveliness query on
+    chronos/*/server); another session's server token on the same router stays invisible to it."""
+    from chronos_py.wire.discovery import NoSession, find_session, has_account, live_sessions
+
+    router, ep, secrets = secured
+    cfg = apply_client_auth(client_config(ep), secrets.participants[1])
+    assert has_account(cfg) and not has_account(client_config(ep))
+    with zenoh.open(cfg) as c1:
+        # no server token yet: the error says, in one line, what to do under access control
+        with pytest.raises(NoSession) as e:
+            find_session(c1, secured=has_account(cfg))
+        msg = str(e.value)
+        assert "\n" not in msg and "access control" in msg and "--session ID" in msg and "--secrets" in msg
+        own = router.liveliness().declare_token(keys.server_presence(S))
+        other = router.liveliness().declare_token(keys.server_presence("other-room"))
+        try:
+            time.sleep(0.3)
+            assert sorted(live_sessions(router)) == sorted([S, "other-room"])   # both are on the router
+            assert live_sessions(c1, timeout_s=2.0) == [S]                      # ... p1 sees its own only
+            assert find_session(c1, secured=True) == S
+        finally:
+            other.undeclare()
+            own.undeclare()

@@ -183,3 +183,34 @@ def test_participant_client_logs_in_with_its_own_account_only(tmp_path, account)
         assert [m.message["status"] for m in rec["/admission"] if m.message["participant"] == 3][0] == "accepted"
     else:
         assert hand_pids == {1, 2} and present == {1, 2}      # the impostor never got in
+
+
+def test_secured_clients_find_the_session_without_its_id(tmp_path):
+    """chronos-server --secrets with a generated session id: chronos-synth with each participant's
+    own account and no --session finds the session through the ACL and plays it."""
+    secrets = generate_secrets([1, 2], multi_user=None)
+    sfile = tmp_path / "secrets.yaml"
+    sfile.write_text(yaml.safe_dump(secrets.model_dump(mode="json")))
+    sfile.chmod(0o600)
+    ep = f"tcp/127.0.0.1:{free_tcp_port()}"
+    rec_dir = tmp_path / "rec"
+    procs = []
+    try:
+        server, _ = start_server(["--participants", "2", "--countdown", "0", "--duration", "2",
+                                  "--wait-timeout", "20", "--record", str(rec_dir), "--secrets", str(sfile),
+                                  "--listen", ep, "--no-multicast-scouting"])
+        procs.append(server)
+        synths = [subprocess.Popen([str(BIN / "chronos-synth"), "--participants", f"{k}-{k}", "--connect", ep,
+                                    "--secrets", str(sfile), "--no-multicast-scouting", "--duration", "20"],
+                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for k in (1, 2)]
+        procs += synths
+        out, err = server.communicate(timeout=60)
+        results = [p.communicate(timeout=30) for p in synths]
+    finally:
+        stop_all(procs)
+    assert server.returncode == 0 and "access control on" in err, err
+    for p, (_, s_err) in zip(synths, results):
+        assert p.returncode == 0, s_err
+    rec = read_recording(next(rec_dir.glob("*.mcap")))
+    assert {m.message["participant"] for m in rec["/hand"]} == {1, 2}
+    assert {m.message["participant"] for m in rec["/admission"] if m.message["status"] == "accepted"} == {1, 2}

@@ -31,7 +31,7 @@ import zenoh
 
 from chronos_py.wire import keys
 from chronos_py.wire.codec import WireError, decode, encode
-from chronos_py.wire.discovery import NoSession, SeveralSessions, find_session
+from chronos_py.wire.discovery import NoSession, SeveralSessions, find_session, has_account, no_session_message
 from chronos_py.wire.messages import (Admission, AnswerAck, ClockPing, ClockPong, ControlEvent,
                                       HandSample, QuestionnaireAnswer, QuestionnairePrompt, View)
 
@@ -55,6 +55,8 @@ class ParticipantLink:
                  clock_ns: Callable[[], int] = time.monotonic_ns, log: Callable[[str], None] = print,
                  retry_s: float = RETRY_S):
         self.model, self.pid = model, int(participant)
+        #: whether this client logs in (the router then applies its ACL; words the no-session line)
+        self._secured = False
         #: None until found: the one session live on the router (chronos_py.wire.discovery)
         self.session_id = None if session is None else keys.check_session(session)
         self._config_factory, self.instance, self.device = config_factory, int(instance), device
@@ -116,7 +118,9 @@ class ParticipantLink:
         while not self._stop.is_set() and self._z is None:
             self.connect_attempts += 1
             try:
-                z = zenoh.open(self._config_factory())
+                cfg = self._config_factory()
+                self._secured = has_account(cfg)
+                z = zenoh.open(cfg)
             except Exception as err:
                 msg = str(err).split(" at ")[0].strip().rstrip("!")
                 self.model.set_link(False, self.connect_attempts, msg)
@@ -153,7 +157,10 @@ class ParticipantLink:
                 self._stop.set()
             except NoSession:
                 if waited in (0, 5) or waited % 30 == 0:
-                    self._log("chronos-client: connected to the router, no session live on it yet; waiting")
+                    if self._secured:
+                        self._log(f"chronos-client: {no_session_message(True)}; waiting")
+                    else:
+                        self._log("chronos-client: connected to the router, no session live on it yet; waiting")
                 waited += 1
                 self.model.set_link(False, self.connect_attempts, "no session live on the server yet")
                 self._stop.wait(self.retry_s)
