@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--session", default=None, metavar="ID",
                    help="session id, the key prefix the server printed (default: the one session live "
                         "on the server's router; when several are live the client lists them and this "
-                        "is required)")
+                        "is required; with --secrets the router shows each account its own "
+                        "session only, docs/security.md)")
     p.add_argument("--input", default="mouse", metavar="DEVICE",
                    help="mouse (default), keyboard, file:PATH (recorded CSV time_ns,x) or leap")
     p.add_argument("--keyboard-speed", type=float, default=15.0, metavar="UNITS_PER_S",

@@ -26,7 +26,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--profile", default=None, help="participant profile (bundled name or YAML path)")
     p.add_argument("--session", default=None,
                    help="session id, the key prefix the server printed (default: the one session live "
-                        "on the router; when several are live they are listed and this is required)")
+                        "on the router; when several are live they are listed and this is required; with "
+                        "--secrets the router shows each account its own "
+                        "session only, docs/security.md)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.add_argument("--no-exit-on-end", action="store_true", help="keep running after the 'end' event")
