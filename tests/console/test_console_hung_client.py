@@ -53,7 +53,10 @@ def big_snapshot(coord) -> CoordinatorSnapshot:
 
 def test_a_hung_websocket_client_delays_no_tick():
     zport = free_tcp_port()
-    with Coordinator(session="t", zenoh_config=router_config(zport), roster={1, 2, 3, 4, 5}) as coord:
+    # realtime: the tick thread runs SCHED_FIFO as with `chronos-server --realtime`, so that the other
+    # test workers sharing the cores cannot take its deadlines; the console thread stays normal
+    with Coordinator(session="t", zenoh_config=router_config(zport), roster={1, 2, 3, 4, 5},
+                     realtime=True) as coord:
         clients = [ScriptedClient(zport, p) for p in (1, 2, 3, 4, 5)]
         try:
             for c in clients:
