@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
-from contextlib import contextmanager
 
 import pytest
-from browser import ARGS, CHROMIUM, HOW
+from browser import chromium_browser as chromium
 from console_helpers import http
 from web_helpers import answer_if_asked, page_state, start_server, stop, wiggle
 
@@ -17,26 +16,6 @@ from chronos_py.wire import keys
 
 # a real session at 40 Hz: the real-time group; in ./run.sh test-all (a minute of demo.yaml)
 pytestmark = [pytest.mark.integration, pytest.mark.slow, pytest.mark.xdist_group("realtime")]
-
-
-@contextmanager
-def chromium():
-    """A headless Chromium; fails (never skips) when Chromium or Playwright is missing."""
-    import shutil
-    from pathlib import Path
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.fail(f"the browser tests need Python Playwright: {HOW}")
-    exe = CHROMIUM if Path(CHROMIUM).exists() else shutil.which("chromium")
-    if not exe:
-        pytest.fail(f"the browser tests need Chromium at {CHROMIUM}: {HOW}")
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=exe, args=ARGS)
-        try:
-            yield browser
-        finally:
-            browser.close()
 
 
 def _open(browser, url):

@@ -18,8 +18,8 @@ HOW = ("install it with `apt-get install -y chromium` (Debian's package; browser
 
 
 @contextmanager
-def chromium_page(viewport=(1280, 1000)):
-    """A fresh page of a headless Chromium; fails (never skips) when Chromium or Playwright is missing."""
+def chromium_browser():
+    """A headless Chromium; fails (never skips) when Chromium or Playwright is missing."""
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
@@ -30,13 +30,21 @@ def chromium_page(viewport=(1280, 1000)):
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=exe, args=ARGS)
         try:
-            page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
-            errors: list[str] = []
-            page.on("pageerror", lambda e: errors.append(str(e)))
-            page.errors = errors
-            yield page
+            yield browser
         finally:
             browser.close()
+
+
+@contextmanager
+def chromium_page(viewport=(1280, 1000)):
+    """A fresh page of a headless Chromium (:func:`chromium_browser`); its ``errors`` collects
+    the page's JavaScript errors."""
+    with chromium_browser() as browser:
+        page = browser.new_page(viewport={"width": viewport[0], "height": viewport[1]})
+        errors: list[str] = []
+        page.on("pageerror", lambda e: errors.append(str(e)))
+        page.errors = errors
+        yield page
 
 
 def wait_text(page, selector: str, text: str, timeout: float = 3.0, nth: int = 0) -> str:
