@@ -9,7 +9,9 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = pytest.mark.integration
+# a real 40 Hz session whose samples are matched in the views they reach: bunched arrivals on a
+# loaded machine replace one another within a tick, so it runs in the real-time group
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]
 
 BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "bench_latency.py"
 
