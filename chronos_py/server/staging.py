@@ -98,10 +98,12 @@ class IngestStaging:
             try:
                 self._sub.undeclare()
             except Exception:  # noqa: BLE001
-                pass
+                log.exception("undeclaring the hand subscriber failed")
             self._sub = None
         if self._thread is not None:  # its recv() fails once the subscriber is undeclared
             self._thread.join(5.0)
+            if self._thread.is_alive():
+                log.warning("the ingest thread did not stop within 5 s")
             self._thread = None
 
     # ------------------------------------------------------------------ the tick's side
@@ -164,7 +166,9 @@ class IngestStaging:
 
     # ------------------------------------------------------------------ the ingest thread
     def _run(self, realtime: bool) -> None:
-        sub, window, now_ns = self._sub, self._window, self._now_ns
+        # block on the handler, not the subscriber: a recv() on the subscriber itself holds it
+        # borrowed, so that undeclare() from close() fails and the channel never closes
+        sub, window, now_ns = self._sub.handler, self._window, self._now_ns
         quiet = window.enabled
         rt = realtime and try_fifo(INGEST_PRIORITY)  # if refused, the tick thread logs why
         while not self._stop.is_set():

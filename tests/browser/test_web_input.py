@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import asyncio
 import json
 import subprocess
 import sys
@@ -12,6 +13,7 @@ import pytest
 import yaml
 from console_helpers import http
 from web_helpers import start_server, stop
+from websockets.asyncio.client import connect as ws_connect
 from websockets.sync.client import connect
 
 from chronos_py.console.participant import MAX_FRAME, link_token
@@ -29,6 +31,14 @@ def _ws_url(link: str, pid: int | None = None, token: str | None = None) -> str:
 
 def _first(ws) -> dict:
     return json.loads(ws.recv(timeout=5))
+
+
+async def _first_over_tls(url: str, ctx) -> dict:
+    # websockets' asyncio client: its sync client reads in a background thread while the caller
+    # writes, and concurrent reads and writes on one ssl.SSLSocket are not thread-safe
+    # ("[SSL] internal error" in the handshake, now and then)
+    async with ws_connect(url, ssl=ctx, proxy=None, open_timeout=10) as ws:
+        return json.loads(await asyncio.wait_for(ws.recv(), 5))
 
 
 def _state(console: str) -> dict:
@@ -151,8 +161,7 @@ def test_tls_serves_https_and_wss(tmp_path):
         assert console.startswith("https://127.0.0.1:") and links[1].startswith("https://127.0.0.1:")
         ctx = ssl.create_default_context(cafile=str(cert))
         url = links[1].replace("https://", "wss://").replace("?token=", "/ws?token=")
-        with connect(url, ssl=ctx, proxy=None) as ws:
-            assert _first(ws) == {"t": "hello", "participant": 1}
+        assert asyncio.run(_first_over_tls(url, ctx)) == {"t": "hello", "participant": 1}
         with pytest.raises(Exception):  # noqa: B017 - plain ws:// to a TLS port is refused
             with connect(url.replace("wss://", "ws://"), proxy=None, open_timeout=3) as ws:
                 ws.recv(timeout=3)

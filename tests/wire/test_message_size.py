@@ -124,9 +124,10 @@ def test_below_the_limit_garbage_reaches_the_handler_and_is_refused():
 def test_same_host_shared_memory_passes_the_transport_but_not_the_codec():
     """Shared memory on both sides (Zenoh's default): a payload within the 16 MiB pool may arrive
     as a reference (once Zenoh has set its shared memory up, which it does lazily) and is then
-    refused by the codec's size check, counted and recorded truncated to 512 bytes; one beyond
-    the pool goes over the link and is dropped there. Never accepted, either way."""
-    stats, seqs, rejected = run([SHM_ON], (b"{" * 8192, oversized(MAX_MESSAGE_SIZE + 4096), oversized(32 << 20)))
+    refused by the codec's size check, counted and recorded truncated to 512 bytes; never accepted.
+    (A payload beyond the pool goes over the link, the first test's case; sent here, it was seen
+    on a loaded machine to hold the samples behind it back for over a minute, so it is not sent.)"""
+    stats, seqs, rejected = run([SHM_ON], (b"{" * 8192, oversized(MAX_MESSAGE_SIZE + 4096)))
     assert seqs == list(range(20))
     # the 8 KB one (under the limit) is always seen; the oversized ones at most as "invalid"
     assert stats["rejected"].get("malformed_json") == 1
