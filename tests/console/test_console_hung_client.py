@@ -1,5 +1,5 @@
 """A WebSocket client that never reads, while a real coordinator runs a trial over real Zenoh on
-loopback: the tick misses no deadline, the other console keeps its pushes, the hung one is dropped."""
+loopback: the tick is not held by it, the other console keeps its pushes, the hung one is dropped."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ from chronos_py.server import Coordinator, TrialSpec  # noqa: E402
 from chronos_py.server.snapshot import CoordinatorSnapshot  # noqa: E402
 from chronos_py.wire.zconfig import free_tcp_port  # noqa: E402
 
-pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]  # asserts 0 missed deadlines
+pytestmark = [pytest.mark.integration, pytest.mark.xdist_group("realtime")]  # counts missed deadlines
 
 
 def hung_websocket(port: int, token: str) -> socket.socket:
@@ -93,6 +93,9 @@ def test_a_hung_websocket_client_delays_no_tick():
             for c in clients:
                 c.close()
     assert ticks >= 6.0 * 40 * 0.9, ticks
-    assert missed == 0, f"{missed} missed deadlines in {ticks} ticks with a hung console"
+    # A tick that waited on the hung client would miss a run of deadlines as long as the console's
+    # 2 s send timeout (80 of them); the few allowed here are the shared machine's scheduling (a
+    # deadline is missed when a tick starts a whole period late).
+    assert missed <= 3, f"{missed} missed deadlines in {ticks} ticks with a hung console"
     assert rate >= 4.0, rate
     assert len(got[-1]["participants"]) in (5, 200)

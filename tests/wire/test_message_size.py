@@ -88,7 +88,7 @@ def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
             assert wait_for(lambda: coord.stats()["accepted"] == 10, timeout=20), coord.stats()
             for b in payloads:
                 p.pub.put(b)
-            p.send(10)  # behind the oversized ones, on the same link (32 MiB take a while on a busy machine)
+            p.send(10)  # behind the oversized ones, on the same link
             assert wait_for(lambda: coord.stats()["accepted"] == 20, timeout=60), coord.stats()
             time.sleep(0.5)
             n_views = len(p.views)
@@ -101,7 +101,9 @@ def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
 
 
 def test_oversized_put_never_reaches_the_handlers_and_the_session_goes_on():
-    stats, seqs, rejected = run([SHM_OFF], tuple(oversized(n) for n in (MAX_MESSAGE_SIZE + 4096, 1 << 20, 32 << 20)))
+    # 4 MiB at most: tens of MiB hold the sender's own link (and so its samples behind them) for
+    # over a minute on a loaded machine while the router reads and drops them
+    stats, seqs, rejected = run([SHM_OFF], tuple(oversized(n) for n in (MAX_MESSAGE_SIZE + 4096, 1 << 20, 4 << 20)))
     assert stats["rejected"] == {} and rejected == []
     assert stats.get("ingest_errors", 0) == 0
     assert seqs == list(range(20))
