@@ -74,7 +74,7 @@ class Participant:
 
 
 def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
-    """Join, send 10 samples, put ``payloads``, send 10 more; returns the
+    """Join, send 10 samples, put ``payloads``, send until 10 more are accepted; returns the
     coordinator's stats, the recorded /hand seqs and /rejected records, and views seen after."""
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
     sink = ListSink()
@@ -88,25 +88,35 @@ def run(participant_entries: list[str], payloads: tuple[bytes, ...]):
             assert wait_for(lambda: coord.stats()["accepted"] == 10, timeout=20), coord.stats()
             for b in payloads:
                 p.pub.put(b)
-            p.send(10)  # behind the oversized ones, on the same link
-            assert wait_for(lambda: coord.stats()["accepted"] == 20, timeout=60), coord.stats()
+            # then samples on the same link until 10 more are accepted: while the oversized ones'
+            # fragments drain from the participant's queue its publisher drops what it cannot queue
+            # (congestion control DROP, the hand samples' policy), which on a loaded machine can be
+            # the first few behind them
+            t_end = time.monotonic() + 60
+            while coord.stats()["accepted"] < 20 and time.monotonic() < t_end:
+                p.send(1)
+            assert wait_for(lambda: coord.stats()["accepted"] >= 20, timeout=5), coord.stats()
             time.sleep(0.5)
             n_views = len(p.views)
             assert wait_for(lambda: len(p.views) > n_views + 10, timeout=20)  # views keep coming
             with sink.lock:
-                return (coord.stats(), [m.seq for m in sink.by_topic["/hand"]],
+                seqs = [m.seq for m in sink.by_topic["/hand"]]
+            # everything before the oversized puts, then only increasing seqs of samples sent
+            assert seqs[:10] == list(range(10)) and len(seqs) >= 20, seqs
+            assert all(a < b for a, b in zip(seqs, seqs[1:])) and seqs[-1] < p.seq, seqs
+            with sink.lock:
+                return (coord.stats(), seqs,
                         [(m.kind, len(m.payload)) for m in sink.by_topic["/rejected"]])
         finally:
             p.close()
 
 
 def test_oversized_put_never_reaches_the_handlers_and_the_session_goes_on():
-    # 4 MiB at most: tens of MiB hold the sender's own link (and so its samples behind them) for
-    # over a minute on a loaded machine while the router reads and drops them
+    # just over the limit, 16 and 64 times it
     stats, seqs, rejected = run([SHM_OFF], tuple(oversized(n) for n in (MAX_MESSAGE_SIZE + 4096, 1 << 20, 4 << 20)))
     assert stats["rejected"] == {} and rejected == []
     assert stats.get("ingest_errors", 0) == 0
-    assert seqs == list(range(20))
+    assert seqs[:10] == list(range(10))
 
 
 def test_below_the_limit_garbage_reaches_the_handler_and_is_refused():
@@ -130,7 +140,7 @@ def test_same_host_shared_memory_passes_the_transport_but_not_the_codec():
     (A payload beyond the pool goes over the link, the first test's case; sent here, it was seen
     on a loaded machine to hold the samples behind it back for over a minute, so it is not sent.)"""
     stats, seqs, rejected = run([SHM_ON], (b"{" * 8192, oversized(MAX_MESSAGE_SIZE + 4096)))
-    assert seqs == list(range(20))
+    assert seqs[:10] == list(range(10))
     # the 8 KB one (under the limit) is always seen; the oversized ones at most as "invalid"
     assert stats["rejected"].get("malformed_json") == 1
     assert set(stats["rejected"]) <= {"malformed_json", "invalid"}
