@@ -163,6 +163,7 @@ def _open_loop_gain(params, phase_noise):
     return float(ctrl.response_gain[0]), float(ctrl.lag_s[0])
 
 
+@pytest.mark.slow  # two simulated 80 s closed loops; ./run.sh test-all
 def test_noise_floor_keeps_the_response_gain_honest_under_observation_noise():
     """With an adaptive dither, observation noise inflates G (and so shrinks the dither and the
     signal); the noise floor keeps G near the truth and the lag estimate less wrong."""
@@ -180,6 +181,7 @@ def _lag_trace(params, phase_noise):
     return _open_loop(params, phase_noise, seed=4, steps=9000)[1]
 
 
+@pytest.mark.slow  # four simulated 90 s closed loops; ./run.sh test-all
 def test_hold_implausible_keeps_the_lag_when_noise_gives_no_lag():
     """Under observation noise the demodulated response phase sometimes lands where no lag can put
     it. Read as L = 0 (the first policies' law) the estimate keeps dropping to 0 and pulls the lead

@@ -107,6 +107,7 @@ def _delayed_weak_ring(seed=3, T=75.0, params=PlanParams(warmup_s=20.0, plan_eve
     return ctrl, res, rng
 
 
+@pytest.mark.slow  # a long planning run; ./run.sh test-all
 def test_the_planner_leads_a_weakly_coupled_late_group_and_is_seeded():
     ctrl, res, _ = _delayed_weak_ring()
     assert ctrl.plans >= 3

@@ -69,8 +69,8 @@ def test_plan_metadata_and_module_are_checked(tmp_path):
                        training_config={}, seed=1, name="x")
 
 
-TINY = {"name": "tiny_plan", "seed": 3, "groups": 2, "episode_seconds": 30.0, "n_humans": [5],
-        "params": {"warmup_s": 5.0, "plan_every_s": 5.0, "window_s": 20.0, "horizon_s": 10.0},
+TINY = {"name": "tiny_plan", "seed": 3, "groups": 2, "episode_seconds": 12.0, "n_humans": [5],
+        "params": {"warmup_s": 4.0, "plan_every_s": 4.0, "window_s": 8.0, "horizon_s": 4.0},
         "candidates": [{"margin": 0.003}, {"margin": 0.5}], "eval_seconds": 0}
 
 

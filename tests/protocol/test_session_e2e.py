@@ -166,7 +166,7 @@ def analyze(capsys, *paths: Path) -> dict:
 
 
 def test_kill_9_mid_trial_then_recover_analyse_and_resume(tmp_path, tracking_policy, capsys):
-    proto = lab_protocol(tmp_path, tracking_policy, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
+    proto = lab_protocol(tmp_path, tracking_policy, trial_s=2, countdown_s=0.5, rest_s=0.2, timeout_s=3)
     rec = tmp_path / "rec"
     proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
     lines = []
@@ -179,7 +179,7 @@ def test_kill_9_mid_trial_then_recover_analyse_and_resume(tmp_path, tracking_pol
                 break
             lines.append(line)
             if re.match(r"\[3/6\] \S+: trial", line):
-                time.sleep(1.2)  # mid-trial
+                time.sleep(1.0)  # mid-trial
                 kill_ns = time.time_ns()
                 os.killpg(proc.pid, signal.SIGKILL)
                 break
@@ -245,7 +245,7 @@ def test_kill_9_mid_trial_then_recover_analyse_and_resume(tmp_path, tracking_pol
 
 
 def test_sigterm_mid_trial_finishes_the_file_and_marks_the_trial_aborted(tmp_path, tracking_policy):
-    proto = lab_protocol(tmp_path, tracking_policy, trial_s=3, countdown_s=0.5, rest_s=0.2, timeout_s=3)
+    proto = lab_protocol(tmp_path, tracking_policy, trial_s=2, countdown_s=0.5, rest_s=0.2, timeout_s=3)
     rec = tmp_path / "rec"
     proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
     lines = []
