@@ -17,13 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
+from session_helpers import demo_with_timing, finish, kill_in_trial, start_server
 
 from chronos_py.analysis.session import load_session
 from chronos_py.cli import analyze as analyze_cli
 from chronos_py.protocol.records import QuestionnaireResult, SessionEvent, TrialEvent
 from chronos_py.protocol.schedule import Schedule
 from chronos_py.recording import RecordingReader
-from chronos_py.resources import data_dir
 from chronos_py.wire.messages import HandSample
 
 pytestmark = pytest.mark.integration
@@ -34,30 +34,11 @@ BIN = Path(sys.executable).parent
 def lab_protocol(tmp: Path, write_policy, **timing) -> Path:
     """demo.yaml as a lab's own file with shorter timing: the CA policy is the stand-in beside it."""
     write_policy(tmp / "tracker.pt")
-    text = (data_dir("protocols") / "demo.yaml").read_text().replace("file: ca_dqn.pt", "file: tracker.pt")
-    for k, v in timing.items():
-        text, n = re.subn(rf"(\n\s*{k}:) [0-9.]+", rf"\1 {v}", text)
-        assert n == 1, k
-    p = tmp / "demo_lab.yaml"
-    p.write_text(text)
-    return p
+    return demo_with_timing(tmp, "tracker.pt", **timing)
 
 
 def server(*args, cwd: Path) -> subprocess.Popen:
-    cmd = [str(BIN / "chronos-server"), *args, "--synthetic", "5", "--listen", "tcp/127.0.0.1:0",
-           "--no-multicast-scouting"]
-    return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                            start_new_session=True)  # own process group: the synths go with it
-
-
-def finish(proc: subprocess.Popen, timeout: float) -> str:
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"server did not finish in {timeout} s:\n{out[-3000:]}")
-    return out
+    return start_server(*args, cwd=cwd)
 
 
 def recording_path(out: str) -> Path:
@@ -169,25 +150,7 @@ def test_kill_9_mid_trial_then_recover_analyse_and_resume(tmp_path, tracking_pol
     proto = lab_protocol(tmp_path, tracking_policy, trial_s=2, countdown_s=0.5, rest_s=0.2, timeout_s=3)
     rec = tmp_path / "rec"
     proc = server("--protocol", str(proto), "--record", str(rec), cwd=tmp_path)
-    lines = []
-    kill_ns = None
-    try:
-        t_end = time.monotonic() + 90
-        while time.monotonic() < t_end:
-            line = proc.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-            if re.match(r"\[3/6\] \S+: trial", line):
-                time.sleep(1.0)  # mid-trial
-                kill_ns = time.time_ns()
-                os.killpg(proc.pid, signal.SIGKILL)
-                break
-    finally:
-        if proc.poll() is None and kill_ns is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait(10)
-        proc.stdout.close()
+    kill_ns, lines = kill_in_trial(proc, r"\[3/6\]", after_s=1.0, timeout_s=90)
     assert kill_ns is not None, "".join(lines)[-3000:]
     (broken,) = rec.glob("*.mcap")
     r = RecordingReader(broken)
