@@ -164,7 +164,9 @@ def test_slow_sink_does_not_hold_the_tick(port):
             c.close()
     assert ticks >= 40 * elapsed * 0.9
     assert done <= elapsed / 0.02 + 5 < 3 * 40 * elapsed  # the sink fell behind 3 records/tick ...
-    assert coord.stats()["missed_deadlines"] <= 2  # ... and the tick did not care
+    # ... and the tick did not care: held by the sink it would run at a third of its rate and miss
+    # most deadlines; a few are the shared machine's scheduling
+    assert coord.stats()["missed_deadlines"] <= 0.05 * ticks
 
 
 def test_replaced_participant_rests_and_neighbours_see_the_avatar(port):
