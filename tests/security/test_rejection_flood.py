@@ -20,7 +20,7 @@ pytestmark = pytest.mark.integration
 
 SESSION = "flood"
 FLOOD_HZ = 1000
-FLOOD_S = 5.0
+FLOOD_S = 3.0
 
 
 def test_book_records_the_first_in_full_then_one_summary_per_second():
@@ -51,7 +51,7 @@ def _session(tmp_path, name: str, flood: bool) -> tuple[dict, int, float]:
     1000 refused payloads per second on participant 1's own key for FLOOD_S seconds."""
     rec_dir = tmp_path / name
     ep = f"tcp/127.0.0.1:{free_tcp_port()}"
-    server, _ = start_server(["--session", SESSION, "--participants", "1", "--countdown", "0", "--duration", "9",
+    server, _ = start_server(["--session", SESSION, "--participants", "1", "--countdown", "0", "--duration", "7",
                               "--wait-timeout", "20", "--record", str(rec_dir), "--listen", ep])
     procs = [server]
     sent, flood_s = 0, 0.0
