@@ -57,6 +57,9 @@ class LeadDQNConfig:
     zero_delay_probability: float = 0.2
     delay_spread_s: float = 0.03            # each human's own +- on top
     random_phase_probability: float = 0.5   # else every oscillator starts at one common phase
+    strong_probability: float = 0.0         # a strongly coupled, widely spread group instead: its own
+    strong_coupling: tuple = (0.8, 2.5)     # per-edge gain (log-uniform) and half-width of its
+    strong_spread: tuple = (1.5, 4.0)       # uniform frequencies (rad/s); holds together by itself
     gamma: float = 0.9                      # per decision
     lr: float = 5e-4
     batch_size: int = 256
@@ -117,11 +120,16 @@ def sample_groups(cfg: LeadDQNConfig, n: int, rng: np.random.Generator) -> Group
     omega = np.zeros((B, n))
     ring, comp = graphs.with_avatar(graphs.ring(n)), graphs.with_avatar(graphs.complete(n))
     lo, hi = np.log(cfg.coupling[0]), np.log(cfg.coupling[1])
+    slo, shi = np.log(cfg.strong_coupling[0]), np.log(cfg.strong_coupling[1])
     for b in range(B):
         A = ring if rng.random() < cfg.ring_probability else comp
-        K[b] = A * math.exp(rng.uniform(lo, hi))
+        # the strong family's draw only when it is on: a config without it samples as before
+        strong = cfg.strong_probability > 0 and rng.random() < cfg.strong_probability
+        K[b] = A * math.exp(rng.uniform(slo, shi) if strong else rng.uniform(lo, hi))
         c = rng.uniform(*cfg.omega_center)
-        if rng.random() < cfg.outlier_probability:
+        if strong:
+            w = c + rng.uniform(-1, 1, n) * rng.uniform(*cfg.strong_spread)
+        elif rng.random() < cfg.outlier_probability:
             w = c + rng.uniform(-1, 1, n) * rng.uniform(*cfg.cluster_spread)
             w[rng.integers(n)] = c + rng.choice([-1.0, 1.0]) * rng.uniform(*cfg.outlier_offset)
         else:
