@@ -118,7 +118,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from chronos_py.core.avatars import OMEGA_BOUNDS
     from chronos_py.policy.export import build_metadata, lead_law_module, save_policy, update_metadata
-    from chronos_py.policy.kinds import KIND_LEAD, KIND_LEAD_SYNC
+    from retired_kinds import KIND_LEAD, KIND_LEAD_SYNC  # registers the retired kinds
     from chronos_py.studies.common import write_csv
 
     raw = yaml.safe_load(Path(args.config).read_text()) or {}
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     kind = KIND_LEAD_SYNC if params.get("sync_gate", 0.0) > 0 else KIND_LEAD
     meta = build_metadata(kind=kind, dt=cfg.dt, omega_bounds=OMEGA_BOUNDS, normalization="none",
                           training_config=cfg.to_dict(), seed=cfg.seed, name=out.stem,
-                          training_summary=summary, lead_params=params)
+                          training_summary=summary, kind_fields={"lead_params": params})
     save_policy(lead_law_module(kind, params["gain"]), out, meta)
     rows = [{k: v for k, v in h.items() if k != "mean"} | {f"mean_{k}": v for k, v in h["mean"].items()}
             for h in res.history]

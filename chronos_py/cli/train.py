@@ -108,6 +108,12 @@ def main(argv: list[str] | None = None) -> int:
     if isinstance(cfg, PlanTrainConfig):
         _train_plan(cfg, out)
     else:
+        from chronos_py.policy.kinds import known_kinds
+
+        if cfg.env.kind not in known_kinds():
+            print(f"chronos-train: error: history_length > 1 trains kind {cfg.env.kind!r}, retired "
+                  f"from the package: train it with research/train.py", file=sys.stderr)
+            return 2
         res = train(cfg, progress=not args.no_progress)
         summary = {"episodes": len(res.curves), "transitions": res.transitions,
                    "gradient_steps": res.gradient_steps, "wall_seconds": round(res.wall_seconds, 2),

@@ -44,7 +44,11 @@ from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.kuramoto import NORMALIZATIONS, coupling_matrix, coupling_term
 from chronos_py.core.phase_estimation import PhaseEstimatorParams, estimator_step, init_state
 
-from .kinds import KIND_HISTORY, KIND_PAPER, HistoryFeatures
+from .kinds import KIND_PAPER
+
+#: the kind of a policy trained with history_length > 1 (the retired history DQN); the package does
+#: not load it, ``research/retired_kinds.py`` registers it
+KIND_HISTORY = "ca_dqn_hist_v1"
 
 REWARDS: tuple[str, ...] = ("r_tot2", "r_net2", "r_tot", "r_net", "mix2", "align", "r_tot2_perceived")
 GRAPH_KINDS: tuple[str, ...] = ("complete", "ring", "path", "star")
@@ -59,6 +63,33 @@ def _range(v: Any, name: str) -> Range:
     if hi < lo:
         raise ValueError(f"EnvConfig.{name}: range [{lo}, {hi}] has high < low")
     return (lo, hi)
+
+
+class HistoryFeatures:
+    """Ring buffer of past ca_dqn_v1 states, batched; builds the ca_dqn_hist_v1 input (B, 3 H)."""
+
+    def __init__(self, history_length: int, history_stride: int):
+        if history_length < 1 or history_stride < 1:
+            raise ValueError("history_length and history_stride must be >= 1")
+        self.H, self.s = int(history_length), int(history_stride)
+        self.buf: np.ndarray | None = None  # (L, B, 3), L = (H - 1) s + 1, newest at index `pos`
+        self.count = 0
+        self.pos = 0
+
+    def reset(self, batch: int) -> None:
+        self.buf = np.zeros(((self.H - 1) * self.s + 1, batch, 3), np.float32)
+        self.count = 0
+        self.pos = 0
+
+    def push(self, xi: np.ndarray) -> np.ndarray:
+        """Store xi (B, 3) as the newest state and return the features (B, 3 H) float32."""
+        L = self.buf.shape[0]
+        self.pos = (self.pos + 1) % L
+        self.buf[self.pos] = xi
+        self.count = min(self.count + 1, L)
+        lags = np.minimum(np.arange(self.H) * self.s, self.count - 1)
+        rows = self.buf[(self.pos - lags) % L]  # (H, B, 3)
+        return np.ascontiguousarray(rows.transpose(1, 0, 2).reshape(rows.shape[1], -1))
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,8 @@ import torch
 
 from chronos_py.core.avatars import ACTIONS
 
-from .kinds import (GATED_KINDS, INPUT_CONTRACTS, KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN, LAW_KINDS,
-                    LEAD_KINDS)
+from .kinds import KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN, is_gated_law, is_law_kind, registered
+from .kinds import input_contract as contract_of
 
 METADATA_VERSION = 1
 
@@ -50,12 +50,12 @@ def script_module(module: torch.nn.Module) -> torch.jit.ScriptModule:
 
 
 class LeadLaw(torch.nn.Module):
-    """The module of the lead kinds, omega_a (B, 1) in rad/s, wrap to (-pi, pi]:
+    """The module of the law kinds, omega_a (B, 1) in rad/s, wrap to (-pi, pi]:
 
-    * ``ca_lead_v1`` (``gated=False``): (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta],
+    * ``gated=False``: (B, 4) [arg q_a, 1 - |q_a|, omega_hat, delta],
       omega_a = omega_hat + gain * wrap(delta - arg q_a);
-    * ``ca_lead_sync_v1`` (``gated=True``): (B, 5) [..., g], omega_a = omega_hat + g * gain *
-      wrap(delta - arg q_a), with g in [0, 1] the synchrony gate."""
+    * ``gated=True`` (``ca_plan_v1``): (B, 5) [..., g], omega_a = omega_hat + g * gain *
+      wrap(delta - arg q_a), with g in [0, 1] (1 while a lead is chosen)."""
 
     def __init__(self, gain: float, gated: bool = False):
         super().__init__()
@@ -71,26 +71,34 @@ class LeadLaw(torch.nn.Module):
 
 
 def lead_law_module(kind: str, gain: float) -> torch.nn.Module:
-    """The module of a law kind (``ca_lead_v1``, ``ca_lead_sync_v1``, ``ca_plan_v1``) with tracking
-    ``gain`` (1/s)."""
-    if kind not in LAW_KINDS:
-        raise ValueError(f"{kind!r} is not a law kind ({', '.join(LAW_KINDS)})")
-    return LeadLaw(gain, gated=kind in GATED_KINDS)
+    """The module of a law kind (``ca_plan_v1``, or a registered one) with tracking ``gain`` (1/s)."""
+    if not is_law_kind(kind):
+        raise ValueError(f"{kind!r} is not a law kind")
+    return LeadLaw(gain, gated=is_gated_law(kind))
+
+
+def _contract(kind: str) -> str:
+    return contract_of(kind)
 
 
 def build_metadata(*, kind: str = KIND_PAPER, dt: float, omega_bounds: tuple[float, float],
                    normalization: str, training_config: dict, seed: int, name: str,
                    input_contract: dict | None = None, evaluation: dict | None = None,
                    training_summary: dict | None = None, commit: str | None = None,
-                   lead_params: dict | None = None, plan_params: dict | None = None,
-                   lead_dqn_params: dict | None = None) -> dict:
-    contract = {"description": INPUT_CONTRACTS[kind], "dtype": "float32"}
+                   plan_params: dict | None = None, lead_dqn_params: dict | None = None,
+                   kind_fields: dict | None = None) -> dict:
+    """The metadata of a policy. ``kind_fields``: a registered kind's own fields (its
+    ``KindSpec.fields``), instead of the 11 actions unless the kind has them."""
+    contract = {"description": _contract(kind), "dtype": "float32"}
     contract.update(input_contract or {})
-    if kind in LEAD_KINDS:
-        if lead_params is None:
-            raise ValueError(f"a {kind} policy needs lead_params")
-        # a lead policy has no discrete actions; its lead_params take their place
-        specific = {"lead_params": lead_params}
+    spec = registered(kind)
+    if spec is not None:
+        missing = [f for f in spec.fields if f not in (kind_fields or {}) and f != "actions"]
+        if missing:
+            raise ValueError(f"a {kind} policy needs {', '.join(missing)}")
+        specific = dict(kind_fields or {})
+        if spec.actions:
+            specific["actions"] = [float(a) for a in ACTIONS]
     elif kind == KIND_PLAN:
         if plan_params is None:
             raise ValueError(f"a {kind} policy needs plan_params")

@@ -39,6 +39,8 @@ from chronos_py.core.controller import Capability
 from chronos_py.core.fields import reject_unknown_fields
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 
+from .lead_dqn_fast import ScalarState, ScalarStepper, features_row
+
 KIND_DQN_LEAD = "ca_dqn_lead_v1"
 #: the leads (rad) of actions 1.. ; action 0 is the naive avatar
 LEADS: tuple[float, ...] = (0.0, 0.3, 0.6, 0.9, 1.2, 1.5)
@@ -167,8 +169,6 @@ class LeadDQNController:
         B = int(batch)
         self._s = None  # one group: the plain-float path of lead_dqn_fast (same arithmetic)
         if B == 1 and self.scalar_path:
-            from .lead_dqn_fast import ScalarState, ScalarStepper
-
             c = self._carry
             self._s = c["scalar"].copy() if c is not None and "scalar" in c else ScalarState(self.initial_omega)
             self._stepper = ScalarStepper(self.params.estimator_params(), self.params, self.bounds)
@@ -241,12 +241,9 @@ class LeadDQNController:
     def features(self, n_h: int) -> np.ndarray:
         """The observation (B, N_FEATURES) float32 of the current state."""
         if self._s is not None:
-            from .lead_dqn_fast import features_into
-
             log_c, deg = self._coupling_features(1, n_h)
-            f = np.zeros((1, N_FEATURES), np.float32)
-            features_into(f[0], self._s, float(log_c[0]), float(deg[0]))
-            return f
+            return np.array([features_row(self._s, float(log_c[0]), float(deg[0]), N_ACTIONS)],
+                            np.float32)
         B = len(self._action)
         est = self._est
         log_c, deg = self._coupling_features(B, n_h)

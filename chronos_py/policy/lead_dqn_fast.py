@@ -56,26 +56,20 @@ class ScalarState:
         return s
 
 
-def features_into(f: np.ndarray, s: ScalarState, log_c: float, deg: float) -> None:
-    """The observation row of :meth:`LeadDQNController.features` for one group, written into ``f``
-    (N_FEATURES,) float32 (zeroed by the caller)."""
+def features_row(s: ScalarState, log_c: float, deg: float, n_actions: int) -> list:
+    """The observation row of :meth:`LeadDQNController.features` for one group, as floats (one
+    float32 array is made of it by the caller)."""
     if s.vel is None:
         spread = 0.0
     else:
         m = sum(s.vel) / len(s.vel)
         spread = math.sqrt(sum((u - m) ** 2 for u in s.vel) / len(s.vel))
-    f[0] = 0.0 if s.r_fast is None else s.r_fast
-    f[1] = 0.0 if s.r_slow is None else s.r_slow
-    f[2] = min(spread, 5.0)
-    f[3] = s.nv_omega / 5.0
-    f[4] = s.lag_s * 5.0
-    f[5] = max(s.nv_omega, 0.0) * s.lag_s
-    f[6] = math.log10(s.gain_G + 0.01)
-    f[7] = log_c
-    f[8] = deg
-    f[9] = s.watched
-    f[10] = 1.0 if s.snr >= 1.0 else 0.0
-    f[11 + s.action] = 1.0
+    regime = [0.0] * n_actions
+    regime[s.action] = 1.0
+    return [0.0 if s.r_fast is None else s.r_fast, 0.0 if s.r_slow is None else s.r_slow,
+            min(spread, 5.0), s.nv_omega / 5.0, s.lag_s * 5.0, max(s.nv_omega, 0.0) * s.lag_s,
+            math.log10(s.gain_G + 0.01), log_c, deg, s.watched, 1.0 if s.snr >= 1.0 else 0.0,
+            *regime]
 
 
 class ScalarStepper:
@@ -100,25 +94,23 @@ class ScalarStepper:
         th_a = theta[n]
         idx = [j for j in range(n) if obs[j]]
         cnt = len(idx)
+        prev = s.prev  # the previous step's phases (the naive filter's too: both are set together)
+        # each human's phase step, wrapped, computed once for the naive filter, the estimator and
+        # the velocities
+        d = None if prev is None or len(prev) != n else [_wrap(others[j] - prev[j]) for j in range(n)]
         # naive frequency (core.avatars.NaiveController, one mask per group)
-        if s.nv_prev is not None:
+        if d is not None and cnt:
             a = max(0.0, 1.0 - self.pole * dt)
-            if cnt:
-                mv = sum(_wrap(others[j] - s.nv_prev[j]) / dt for j in idx) / cnt
-                s.nv_omega = min(max(a * s.nv_omega + (1.0 - a) * mv, self.lo), self.hi)
-        s.nv_prev = list(others)
+            mv = sum(d[j] for j in idx) / dt / cnt
+            s.nv_omega = min(max(a * s.nv_omega + (1.0 - a) * mv, self.lo), self.hi)
         omega_hat = s.nv_omega
-        # x = arg q_a (core.avatars.ca_observation, float32 as there)
-        if cnt:
-            q = sum(cmath.exp(1j * (th_a - others[j])) for j in idx) / cnt
-        else:
-            q = 0j
-        x = float(np.float32(_wrap(cmath.phase(q))))
-        prev = s.prev
-        if prev is not None:
-            v = sum(_wrap(others[j] - prev[j]) for j in idx) / max(cnt, 1) / dt
+        # x = arg q_a (core.avatars.ca_observation, float32 as there), q_a = e^{i th_a} conj(z) / cnt
+        z = sum(cmath.exp(1j * others[j]) for j in idx) if cnt else 0j
+        x = float(np.float32(_wrap(th_a - cmath.phase(z)))) if cnt else 0.0
+        if d is not None:
+            v = sum(d[j] for j in idx) / max(cnt, 1) / dt
             self._estimate(s, x, v, omega_hat, cnt > 0 and s.gate > 0, dt)
-        s.prev = list(others)
+        s.prev = s.nv_prev = list(others)
         s.t += dt
         G = s.gain_G
         amp = min(self.dither, self.dither_response / max(G, 1e-9)) if G > 0 else self.dither
@@ -127,7 +119,7 @@ class ScalarStepper:
         new = omega_hat + s.gate * self.gain * _wrap(s.delta - x)
         if cnt:
             s.omega_a = min(max(new, self.lo), self.hi)
-        self._observe(s, others, prev, idx, dt)
+        self._observe(s, abs(z) / max(cnt, 1), d, dt)
         return s.omega_a
 
     def _estimate(self, s: ScalarState, x, v, omega_hat, ok: bool, dt) -> None:
@@ -160,19 +152,16 @@ class ScalarStepper:
         s.target = min(max(target, self.lead_min), self.lead_max)
         s.lead = s.lead + (dt / self.lead_time) * (s.target - s.lead)
 
-    def _observe(self, s: ScalarState, others, prev, idx, dt) -> None:
-        c = max(len(idx), 1)
-        r = abs(sum(cmath.exp(1j * others[j]) for j in idx) / c)
+    def _observe(self, s: ScalarState, r: float, d, dt) -> None:
         af, as_ = min(dt / self.fast_s, 1.0), min(dt / self.slow_s, 1.0)
         if s.r_fast is None:
             s.r_fast = s.r_slow = r
         else:
             s.r_fast += af * (r - s.r_fast)
             s.r_slow += as_ * (r - s.r_slow)
-        if prev is not None and len(prev) == len(others):
-            v = [_wrap(others[j] - prev[j]) / dt for j in range(len(others))]
-            if s.vel is None or len(s.vel) != len(v):
-                s.vel = v
+        if d is not None:
+            if s.vel is None or len(s.vel) != len(d):
+                s.vel = [w / dt for w in d]
             else:
-                s.vel = [u + as_ * (w - u) for u, w in zip(s.vel, v)]
+                s.vel = [u + as_ * (w / dt - u) for u, w in zip(s.vel, d)]
         s.watched = min(s.watched + dt / self.watch_s, 1.0)

@@ -104,6 +104,35 @@ class DuelingQ(nn.Module):
         return self.value(h) + a - a.mean(dim=1, keepdim=True)
 
 
+class FoldedQ(nn.Module):
+    """The exported form of :class:`DuelingQ`: in -> hidden ReLU -> hidden ReLU -> Q, where the
+    dueling head V + A - mean(A), linear in the last hidden layer, is one linear layer. The same
+    function with fewer operations per call (the decision on the server's tick)."""
+
+    def __init__(self, in_dim: int = N_FEATURES, n_actions: int = N_ACTIONS, hidden=(64, 64)):
+        super().__init__()
+        self.l1 = nn.Linear(in_dim, hidden[0])
+        self.l2 = nn.Linear(hidden[0], hidden[1])
+        self.q = nn.Linear(hidden[1], n_actions)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.q(torch.relu(self.l2(torch.relu(self.l1(x)))))
+
+
+def fold_dueling(net: DuelingQ) -> FoldedQ:
+    """The :class:`FoldedQ` computing ``net``'s Q-values: W_q = W_A - mean_rows(W_A) + W_V,
+    b_q = b_A - mean(b_A) + b_V."""
+    out = FoldedQ(net.l1.in_features, net.advantage.out_features,
+                  (net.l1.out_features, net.l2.out_features))
+    with torch.no_grad():
+        out.l1.load_state_dict(net.l1.state_dict())
+        out.l2.load_state_dict(net.l2.state_dict())
+        wa, ba = net.advantage.weight, net.advantage.bias
+        out.q.weight.copy_(wa - wa.mean(dim=0, keepdim=True) + net.value.weight)
+        out.q.bias.copy_(ba - ba.mean() + net.value.bias)
+    return out.eval()
+
+
 # ---- groups ------------------------------------------------------------------------------------
 @dataclass
 class GroupBatch:
@@ -342,8 +371,8 @@ def config_from_dict(raw: dict) -> LeadDQNConfig:
 
 
 def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
-    """Write ``out`` (.pt, the scripted dueling network) and its metadata JSON (kind
-    ``ca_dqn_lead_v1``)."""
+    """Write ``out`` (.pt, the scripted network, its dueling head folded: :func:`fold_dueling`)
+    and its metadata JSON (kind ``ca_dqn_lead_v1``)."""
     from chronos_py.core.avatars import OMEGA_BOUNDS
 
     from .export import build_metadata, save_policy
@@ -360,5 +389,5 @@ def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
                           normalization="none", training_config=cfg.to_dict(), seed=cfg.seed,
                           name=out.stem, training_summary=summary,
                           lead_dqn_params=cfg.controller_params().to_dict())
-    save_policy(res.module, out, meta)
+    save_policy(fold_dueling(res.module), out, meta)
     return out

@@ -27,16 +27,14 @@ from chronos_py.core.controller import AvatarController, check_controller
 from chronos_py.core.kuramoto import NORMALIZATIONS
 from chronos_py import resources
 
-from .kinds import (DQN_KINDS, GATED_KINDS, KIND_DQN_LEAD, KIND_LEAD_SYNC, KIND_PLAN, KINDS, LAW_KINDS,
-                    LEAD_KINDS, input_dim, make_controller, output_dim)
+from .kinds import (KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN, has_discrete_actions, input_dim,
+                    is_gated_law, is_law_kind, known_kinds, make_controller, output_dim, registered)
 
 REQUIRED_FIELDS: tuple[str, ...] = ("kind", "input_contract", "dt", "omega_bounds",
                                     "coupling_normalization", "training_config", "seed",
                                     "git_commit")
 # per kind, on top of REQUIRED_FIELDS
-KIND_FIELDS: dict[str, tuple[str, ...]] = {"ca_dqn_v1": ("actions",), "ca_dqn_hist_v1": ("actions",),
-                                           **{k: ("lead_params",) for k in LEAD_KINDS},
-                                           KIND_PLAN: ("plan_params",),
+KIND_FIELDS: dict[str, tuple[str, ...]] = {KIND_PAPER: ("actions",), KIND_PLAN: ("plan_params",),
                                            KIND_DQN_LEAD: ("lead_dqn_params", "regimes")}
 
 
@@ -64,22 +62,19 @@ def validate_metadata(meta: object, where: Path) -> dict:
     if missing:
         _fail(where, f"metadata lacks field(s) {', '.join(missing)}")
     kind = meta["kind"]
-    if kind not in KINDS:
-        _fail(where, f"unknown kind {kind!r} (known: {', '.join(KINDS)})")
-    missing = [k for k in KIND_FIELDS.get(kind, ()) if k not in meta]
+    spec = registered(kind)
+    if kind not in known_kinds():
+        _fail(where, f"unknown kind {kind!r} (known: {', '.join(known_kinds())}; the retired kinds "
+                     f"of research/ are known once research/retired_kinds.py is imported)")
+    fields = spec.fields if spec is not None else KIND_FIELDS.get(kind, ())
+    missing = [k for k in fields if k not in meta]
     if missing:
         _fail(where, f"metadata of a {kind} policy lacks field(s) {', '.join(missing)}")
-    if kind in LEAD_KINDS:
-        from chronos_py.core.lead import LeadParams
-
+    if spec is not None and spec.validate is not None:
         try:
-            params = LeadParams.from_dict(meta["lead_params"]).validate()
+            spec.validate(meta)
         except (TypeError, ValueError, AttributeError) as exc:
-            _fail(where, f"lead_params invalid: {exc}")
-        gated = bool(np.all(np.asarray(params.sync_gate) > 0))
-        if gated != (kind == KIND_LEAD_SYNC):
-            _fail(where, f"lead_params.sync_gate = {params.sync_gate} does not fit kind {kind!r} "
-                         f"(1 for {KIND_LEAD_SYNC}, 0 otherwise)")
+            _fail(where, str(exc))
     if kind == KIND_PLAN:
         from chronos_py.core.planner import PlanParams
 
@@ -107,7 +102,7 @@ def validate_metadata(meta: object, where: Path) -> dict:
     if dim <= 0:
         _fail(where, f"input_contract gives input dimension {dim} for kind {kind!r}")
     acts = meta.get("actions", [float(a) for a in ACTIONS])
-    if kind != KIND_DQN_LEAD and (not isinstance(acts, list) or len(acts) != len(ACTIONS)
+    if has_discrete_actions(kind) and (not isinstance(acts, list) or len(acts) != len(ACTIONS)
             or not np.allclose(np.asarray(acts, float), ACTIONS, atol=1e-9)):
         _fail(where, f"actions must be {[float(a) for a in ACTIONS]} in that order, got {acts!r}")
     dt = meta["dt"]
@@ -187,19 +182,25 @@ class Policy:
     def q_values(self, xi: np.ndarray) -> np.ndarray:
         """Q-values (B, output_dim) float32 for the actions in order, for the states ``xi``
         (B, input_dim); a law kind's module gives frequencies, not Q-values (use :meth:`forward`)."""
-        if self.kind in LAW_KINDS:
+        if is_law_kind(self.kind):
             raise TypeError(f"policy {self.name}: a {self.kind} module returns frequencies omega_a "
                             f"(rad/s), not Q-values; use forward()")
         return self.forward(xi)
 
+    def _forward_features(self, x: np.ndarray) -> np.ndarray:
+        """The module on the controller's own float32 (B, input_dim) features, without
+        :meth:`forward`'s checks and autograd context (the parameters need no gradient, set at
+        load): the decision step of the lead kind, on the server's tick."""
+        import torch
+
+        return self.module(torch.from_numpy(x)).numpy()
+
     def make_controller(self, initial_omega: float = 0.0) -> AvatarController:
         """A fresh :class:`~chronos_py.core.controller.AvatarController` driven by the module,
         starting at ``initial_omega`` (rad/s)."""
-        return make_controller(self.kind, self.forward, self.actions, self.omega_bounds,
-                               self.metadata["input_contract"], initial_omega,
-                               lead_params=self.metadata.get("lead_params"),
-                               plan_params=self.metadata.get("plan_params"),
-                               lead_dqn_params=self.metadata.get("lead_dqn_params"))
+        fwd = self._forward_features if self.kind == KIND_DQN_LEAD else self.forward
+        return make_controller(self.kind, fwd, self.actions, self.omega_bounds,
+                               self.metadata["input_contract"], initial_omega, self.metadata)
 
 
 def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
@@ -234,6 +235,8 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
         _fail(p, f"metadata {mp.name} is corrupt (not valid JSON: {_reason(exc)})")
     meta = validate_metadata(meta, p)
     module.eval()
+    for prm in module.parameters():  # inference only: no autograd bookkeeping on any call
+        prm.requires_grad_(False)
     pol = Policy(p, module, meta)
     try:
         out = pol.forward(np.zeros((2, pol.input_dim), np.float32))
@@ -243,7 +246,7 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
     if out.shape != (2, pol.output_dim):
         _fail(p, f"the metadata contradicts the module: it returns shape {out.shape[1:]} per state, "
                  f"a {pol.kind} policy must give ({pol.output_dim},)")
-    if pol.kind in LAW_KINDS:
+    if is_law_kind(pol.kind):
         _check_law_module(pol)
     check_controller(pol.make_controller())
     return pol
@@ -253,18 +256,17 @@ def _check_law_module(pol: Policy) -> None:
     """The module of a law kind (lead or plan) must compute the documented law with the metadata's
     gain (on probe inputs)."""
     from chronos_py.core.angles import wrap
-    from chronos_py.core.lead import LeadParams
 
     if pol.kind == KIND_PLAN:
         from chronos_py.core.planner import PlanParams
 
         gain = float(PlanParams.from_dict(pol.metadata["plan_params"]).gain)
     else:
-        gain = float(np.mean(LeadParams.from_dict(pol.metadata["lead_params"]).gain))
+        gain = float(registered(pol.kind).law_gain(pol.metadata))
     rng = np.random.default_rng(0)
     cols = [rng.uniform(-np.pi, np.pi, 16), rng.uniform(0, 1, 16), rng.uniform(0, 10, 16),
             rng.uniform(-0.5, 2.0, 16)]
-    gated = pol.kind in GATED_KINDS
+    gated = is_gated_law(pol.kind)
     if gated:
         cols.append(np.r_[0.0, 1.0, rng.uniform(0, 1, 14)])
     x = np.column_stack(cols).astype(np.float32)

@@ -10,7 +10,7 @@ import numpy as np
 import yaml
 
 from chronos_py.core.lead import LeadParams
-from chronos_py.policy.kinds import KIND_LEAD
+from retired_kinds import KIND_LEAD
 from chronos_py.policy.lead_trainer import LeadTrainConfig
 from chronos_py.policy.runtime import load_policy
 

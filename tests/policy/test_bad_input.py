@@ -8,17 +8,18 @@ import numpy as np
 import pytest
 import torch
 
-from chronos_py.core.lead import LeadParams
 from chronos_py.policy import PolicyError, load_policy
-from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
-from chronos_py.policy.kinds import KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC, KIND_PAPER, KIND_PLAN
+from chronos_py.policy.export import LeadLaw, build_metadata, lead_law_module, save_policy
+from chronos_py.policy.kinds import KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN
 from chronos_py.policy.network import QNetwork
 
 
 def _meta(kind=KIND_PAPER, **kw):
     extra = {}
-    if kind in (KIND_LEAD, KIND_LEAD_SYNC):
-        extra["lead_params"] = LeadParams(sync_gate=1.0 if kind == KIND_LEAD_SYNC else 0.0).to_dict()
+    if kind == KIND_DQN_LEAD:
+        from chronos_py.policy.lead_dqn import LeadDQNParams
+
+        extra["lead_dqn_params"] = LeadDQNParams().to_dict()
     if kind == KIND_PLAN:
         from chronos_py.core.planner import PlanParams
 
@@ -89,28 +90,29 @@ def test_unknown_kind(tmp_path):
 
 
 @pytest.mark.parametrize("case", ["dqn_meta_law_module", "law_meta_dqn_module", "wrong_input_width",
-                                  "history_length", "gated_module_ungated_kind", "gain"])
+                                  "lead_dqn_width", "ungated_module_gated_kind", "gain"])
 def test_metadata_that_contradicts_its_module(tmp_path, case):
+    from chronos_py.core.planner import PlanParams
+
     torch.manual_seed(0)
     if case == "dqn_meta_law_module":  # a ca_dqn_v1 file whose module outputs one frequency
         module, meta = torch.nn.Sequential(torch.nn.Linear(3, 1)), _meta(KIND_PAPER)
         needles = ("contradicts the module", "(1,)", "(11,)")
-    elif case == "law_meta_dqn_module":  # a lead file holding a Q network (11 outputs)
-        module, meta = QNetwork(4), _meta(KIND_LEAD)
+    elif case == "law_meta_dqn_module":  # a planner file holding a Q network (11 outputs)
+        module, meta = QNetwork(5), _meta(KIND_PLAN)
         needles = ("contradicts the module", "(11,)", "(1,)")
     elif case == "wrong_input_width":
         module, meta = QNetwork(4), _meta(KIND_PAPER)
         needles = ("contradicts the module", "(B, 3)")
-    elif case == "history_length":  # the module was trained on H = 4, the metadata says 2
-        module = QNetwork(12)
-        meta = _meta(KIND_HISTORY, input_contract={"history_length": 2, "history_stride": 1})
-        needles = ("contradicts the module", "(B, 6)")
-    elif case == "gated_module_ungated_kind":  # a 5-input gated law under the 4-input lead kind
-        module, meta = lead_law_module(KIND_LEAD_SYNC, 4.0), _meta(KIND_LEAD)
-        needles = ("contradicts the module", "(B, 4)")
-    else:  # the law's gain differs from lead_params.gain
-        module, meta = lead_law_module(KIND_LEAD, 2.5), _meta(KIND_LEAD)
-        needles = ("contradicts the module", "gain = 4")
+    elif case == "lead_dqn_width":  # the lead kind's 18 features into a 5-input network
+        module, meta = QNetwork(5), _meta(KIND_DQN_LEAD)
+        needles = ("contradicts the module", "(B, 18)")
+    elif case == "ungated_module_gated_kind":  # the planner's law without its gate g
+        module, meta = LeadLaw(PlanParams().gain, gated=False), _meta(KIND_PLAN)
+        needles = ("contradicts the module", "g * gain")
+    else:  # the law's gain differs from plan_params.gain
+        module, meta = lead_law_module(KIND_PLAN, PlanParams().gain + 1.0), _meta(KIND_PLAN)
+        needles = ("contradicts the module", f"gain = {PlanParams().gain:.4g}")
     path, _ = save_policy(module, tmp_path / f"{case}.pt", meta)
     _refused(path, *needles)
 

@@ -12,12 +12,10 @@ import chronos_py.policy as policy_pkg
 from chronos_py import resources
 from chronos_py.core import graphs, kuramoto
 from chronos_py.core.controller import AvatarController, Capability, check_controller, supports
-from chronos_py.core.lead import LeadParams
 from chronos_py.core.planner import PlanParams
 from chronos_py.policy import load_policy
 from chronos_py.policy.export import build_metadata, lead_law_module, save_policy
-from chronos_py.policy.kinds import (KIND_DQN_LEAD, KIND_HISTORY, KIND_LEAD, KIND_LEAD_SYNC,
-                                     KIND_PAPER, KIND_PLAN, KINDS, LAW_KINDS)
+from chronos_py.policy.kinds import KIND_DQN_LEAD, KIND_PAPER, KIND_PLAN, SHIPPED_KINDS, is_law_kind
 from chronos_py.policy.lead_dqn import LeadDQNParams
 from chronos_py.policy.lead_dqn_trainer import DuelingQ
 from chronos_py.policy.network import QNetwork
@@ -30,9 +28,6 @@ SHIPPED = sorted(p.name for p in resources.data_dir("policies").glob("*.pt"))
 #: what the controller of each kind declares
 KIND_CAPABILITIES = {
     KIND_PAPER: {Capability.ROW_MASKS, Capability.FEATURES, Capability.Q_VALUES},
-    KIND_HISTORY: {Capability.FEATURES, Capability.Q_VALUES},
-    KIND_LEAD: {Capability.CONTINUE, Capability.ROW_MASKS, Capability.FEATURES},
-    KIND_LEAD_SYNC: {Capability.CONTINUE, Capability.ROW_MASKS, Capability.FEATURES},
     KIND_PLAN: {Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES},
     KIND_DQN_LEAD: {Capability.COUPLING, Capability.CONTINUE, Capability.FEATURES},
 }
@@ -44,13 +39,6 @@ def _write(tmp_path, kind):
     contract, extra = None, {}
     if kind == KIND_PAPER:
         module = QNetwork(3)
-    elif kind == KIND_HISTORY:
-        contract = {"history_length": 3, "history_stride": 2}
-        module = QNetwork(9)
-    elif kind in (KIND_LEAD, KIND_LEAD_SYNC):
-        params = LeadParams(sync_gate=1.0 if kind == KIND_LEAD_SYNC else 0.0, warmup_s=0.05)
-        extra = {"lead_params": params.to_dict()}
-        module = lead_law_module(kind, params.gain)
     elif kind == KIND_PLAN:
         params = PlanParams(warmup_s=0.0)
         extra = {"plan_params": params.to_dict()}
@@ -100,7 +88,7 @@ def _exercise(make, B, n_h, rng, steps=8):
 
 
 def test_every_kind_is_covered():
-    assert set(KIND_CAPABILITIES) == set(KINDS)
+    assert set(KIND_CAPABILITIES) == set(SHIPPED_KINDS) == {KIND_PAPER, KIND_PLAN, KIND_DQN_LEAD}
 
 
 @pytest.mark.parametrize("name", SHIPPED)
@@ -114,7 +102,7 @@ def test_every_shipped_policy_gives_an_avatar_controller(name):
     _exercise(pol.make_controller, 2, 5, np.random.default_rng(0))
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", SHIPPED_KINDS)
 @settings(max_examples=5, deadline=None)
 @given(B=st.integers(1, 3), n_h=st.integers(2, 6), seed=st.integers(0, 2**16))
 def test_every_kind_written_and_loaded_back_follows_the_protocol(tmp_path_factory, kind, B, n_h, seed):
@@ -124,12 +112,12 @@ def test_every_kind_written_and_loaded_back_follows_the_protocol(tmp_path_factor
     _exercise(pol.make_controller, B, n_h, np.random.default_rng(seed))
 
 
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind", SHIPPED_KINDS)
 def test_forward_names_what_the_module_returns(tmp_path, kind):
     pol = load_policy(_write(tmp_path, kind))
     x = np.zeros((3, pol.input_dim), np.float32)
     assert pol.forward(x).shape == (3, pol.output_dim)
-    if kind not in LAW_KINDS:
+    if not is_law_kind(kind):
         np.testing.assert_array_equal(pol.q_values(x), pol.forward(x))
     else:
         with pytest.raises(TypeError, match="frequencies"):

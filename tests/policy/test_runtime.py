@@ -10,7 +10,6 @@ from chronos_py.core.avatars import ACTIONS, CAController
 from chronos_py.core.simulation import simulate_group
 from chronos_py.core import graphs, kuramoto
 from chronos_py.policy.export import build_metadata, save_policy
-from chronos_py.policy.kinds import KIND_HISTORY, HistoryCAController
 from chronos_py.policy.network import QNetwork
 from chronos_py.policy.runtime import PolicyError, load_policy
 
@@ -58,18 +57,15 @@ def test_controller_obeys_core_protocol(tmp_path):
     assert res.mean_r_net.shape == (4,)
 
 
-def test_history_kind_loads(tmp_path):
-    contract = {"history_length": 4, "history_stride": 5}
-    _, path, _ = _save(tmp_path, kind=KIND_HISTORY, contract=contract, in_dim=12)
-    pol = load_policy(path)
-    assert pol.input_dim == 12
-    ctrl = pol.make_controller()
-    assert isinstance(ctrl, HistoryCAController)
-    ctrl.reset(2)
-    theta = np.zeros((2, 4))
-    for _ in range(30):
-        om = ctrl.step(theta, np.array([True, True, True, False]), 0.01)
-    assert om.shape == (2,) and ctrl.last_xi.shape == (2, 12)
+def test_a_retired_kind_is_unknown_to_the_package(tmp_path):
+    """The retired kinds (research/retired_kinds.py registers them) are not read by the package."""
+    _, path, _ = _save(tmp_path, name="hist", in_dim=12)
+    mp = path.with_suffix(".json")
+    meta = json.loads(mp.read_text())
+    meta.update(kind="ca_dqn_hist_v1", input_contract={"history_length": 4, "history_stride": 5})
+    mp.write_text(json.dumps(meta))
+    with pytest.raises(PolicyError, match="unknown kind 'ca_dqn_hist_v1'.*research/retired_kinds.py"):
+        load_policy(path)
 
 
 @pytest.mark.parametrize("field,value,msg", [
@@ -112,7 +108,7 @@ def test_refuses_missing_metadata_and_wrong_shape(tmp_path):
 
 
 def test_history_features_order_and_padding():
-    from chronos_py.policy.kinds import HistoryFeatures
+    from chronos_py.policy.env import HistoryFeatures
 
     h = HistoryFeatures(history_length=3, history_stride=2)
     h.reset(1)

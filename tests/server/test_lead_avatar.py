@@ -1,5 +1,6 @@
-"""A ca_lead_v1 policy (real TorchScript file) hosted by the coordinator over real Zenoh: the lead
-it adapted in one trial is where the next trial with that policy starts; its input is recorded."""
+"""A ca_dqn_lead_v1 policy (real TorchScript file) hosted by the coordinator over real Zenoh: the
+regime and lag estimate it reached in one trial are where the next trial with that policy starts;
+its input is recorded."""
 
 import math
 from collections import defaultdict
@@ -7,37 +8,52 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from chronos_py.core.lead import LeadParams
-from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
-from chronos_py.policy.kinds import KIND_LEAD
+import torch
+
+from chronos_py.policy.export import build_metadata, save_policy
+from chronos_py.policy.kinds import KIND_DQN_LEAD
+from chronos_py.policy.lead_dqn import LeadDQNParams
 from chronos_py.server import AvatarSpec, Coordinator, TrialSpec
 from chronos_py.server.avatar import AvatarHost
 from chronos_py.policy.runtime import load_policy
 
 from server_helpers import ScriptedClient, router_config, run_clients, wait_for
 
-PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=0.5, response_time_s=0.5, warmup_s=0.2, lead_time_s=0.2, lead0=0.3)
+PARAMS = LeadDQNParams(decision_s=0.2, estimator=dict(dither=0.2, dither_period_s=0.5,
+                                                     response_time_s=0.5, warmup_s=0.2))
+LEAD_REGIME = 4  # lead 0.9 rad
+
+
+class _Lead(torch.nn.Module):
+    """Q-values that always choose the regime LEAD_REGIME."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        q = torch.zeros(x.shape[0], 7)
+        q[:, 4] = 1.0
+        return q
 
 
 def _policy(tmp_path):
-    meta = build_metadata(kind=KIND_LEAD, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
-                          training_config={"algorithm": "cem_lead"}, seed=0, name="lead",
-                          lead_params=PARAMS.to_dict())
-    path, _ = save_policy(LeadLaw(PARAMS.gain), tmp_path / "lead.pt", meta)
+    meta = build_metadata(kind=KIND_DQN_LEAD, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
+                          training_config={"algorithm": "dqn_lead"}, seed=0, name="lead",
+                          lead_dqn_params=PARAMS.to_dict())
+    path, _ = save_policy(_Lead(), tmp_path / "lead.pt", meta)
     return path
 
 
 def test_avatar_host_records_the_lead_input(tmp_path):
     pol = load_policy(_policy(tmp_path))
+    ctrl = pol.make_controller()
     host = AvatarHost(AvatarSpec(kind="ca", policy="lead", coupling=0.5), 0.025, 3,
-                      controller=pol.make_controller(), policy_dt=pol.dt)
+                      controller=ctrl, policy_dt=pol.dt)
+    ctrl.bind_coupling(host.coupling_matrix(np.ones((3, 3)) - np.eye(3), np.ones(3, bool)))
     theta = np.array([0.0, 0.2, -0.1])
     for _ in range(40):
         theta = theta + 0.025 * 4.0
         st = host.step(theta, np.ones(3, bool), np.ones(3), np.ones(3), np.ones(3, bool))
-    assert st.action is None and st.xi is not None and len(st.xi) == 4
-    assert st.xi[2] == pytest.approx(4.0, abs=0.2)          # omega_hat: the humans' frequency
-    assert abs(st.xi[3] - PARAMS.lead0) <= PARAMS.dither + 1.0  # delta = lead + dither
+    assert st.action is None and st.xi is not None and len(st.xi) == 18
+    assert 5.0 * st.xi[3] == pytest.approx(4.0, abs=0.2)  # omega_hat / 5: the humans' frequency
+    assert st.xi[11 + LEAD_REGIME] == 1.0 and ctrl.action[0] == LEAD_REGIME
 
 
 @pytest.mark.integration
@@ -55,13 +71,15 @@ def test_lead_carries_over_between_trials(port, tmp_path):
             coord.set_state("trial", 0)
             run_clients(clients, 1.5, lambda pid, t: 3.0 * math.cos(2 * math.pi * 0.7 * t + 0.8 * pid))
             first = coord.policies.lead_memory[path]
-            assert first.t > 1.0 and abs(float(first.lead[0]) - PARAMS.lead0) > 1e-6  # the lead moved
-            lead_after_first = float(first.lead[0])
+            # it led and demodulated the humans' response to its dither (they do not respond: the
+            # scripted hands move on their own, so no lag passes the noise floor)
+            assert first.action[0] == LEAD_REGIME and abs(first._s.X) > 0
+            t_first = first._s.t
             coord.apply_trial(TrialSpec(participants=(1, 2, 3), graph="ring", trial_index=1, avatar=spec))
             second = coord.policies.lead_memory[path]
             assert second is not first
-            assert float(second.lead[0]) == pytest.approx(lead_after_first, abs=0.05)
-            assert second.t > first.t - 0.1  # the dither and the estimate continue (not t = 0)
+            assert second.action[0] == LEAD_REGIME and abs(second._s.X) > 0
+            assert second._s.t >= t_first > 1.0  # the dither and the estimate continue (not t = 0)
         finally:
             for c in clients:
                 c.close()

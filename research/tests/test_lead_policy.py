@@ -1,6 +1,6 @@
-"""ca_lead_v1 / ca_lead_sync_v1: a real TorchScript lead law saved, loaded back and run as the
-avatar controller (the law the default CA's lead regimes run); the training groups and their config.
-The lead-law search itself is tested in research/tests/."""
+"""ca_lead_v1 / ca_lead_sync_v1 (the retired kinds, registered by research/retired_kinds.py): a
+real TorchScript lead law saved, loaded back and run as the avatar controller (run from the
+repository root: python -m pytest research/tests -q)."""
 
 import json
 
@@ -11,9 +11,9 @@ import pytest
 from chronos_py.core.angles import wrap
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 from chronos_py.policy.export import LeadLaw, build_metadata, save_policy
-from chronos_py.policy.kinds import KIND_LEAD
-from chronos_py.policy.lead_trainer import LeadTrainConfig
 from chronos_py.policy.runtime import PolicyError, load_policy
+
+from retired_kinds import KIND_LEAD
 
 PARAMS = LeadParams(gain=1.5, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=1.0, lead0=0.3)
 
@@ -21,7 +21,7 @@ PARAMS = LeadParams(gain=1.5, dither=0.2, dither_period_s=1.0, response_time_s=2
 def _save(tmp_path, params=PARAMS, module_gain=None, drop=None):
     meta = build_metadata(kind=KIND_LEAD, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
                           training_config={"algorithm": "cem_lead"}, seed=1, name="lead",
-                          lead_params=params.to_dict())
+                          kind_fields={"lead_params": params.to_dict()})
     if drop:
         meta.pop(drop)
     path, mp = save_policy(LeadLaw(params.gain if module_gain is None else module_gain),
@@ -68,56 +68,6 @@ def test_missing_or_bad_lead_params_are_refused(tmp_path):
         load_policy(path)
 
 
-def test_trainer_config_errors_name_the_field():
-    with pytest.raises(ValueError, match="unknown LeadTrainConfig field"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "generatons": 3})
-    with pytest.raises(ValueError, match="coupling"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "coupling": [2.0, 1.0]})
-    with pytest.raises(ValueError, match="search must be distinct names"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "search": ["gain", "gian"]})
-    with pytest.raises(ValueError, match="observation must be one of"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "observation": "noisy"})
-    with pytest.raises(ValueError, match="fixed values must be numbers"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "fixed": {"coupling_scale": "1.0e9"}})
-    with pytest.raises(ValueError, match="fixed has unknown"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "fixed": {"kapa": 1.0}})
-    with pytest.raises(ValueError, match="motor_noise_std"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "motor_noise_std": [0.1]})
-
-
-def test_estimated_observation_groups_draw_the_true_groups_first():
-    """A "true"-observation config draws exactly the groups the estimated one draws before its
-    observation model."""
-    from chronos_py.policy.lead_trainer import draw_groups
-
-    g_true = draw_groups(LeadTrainConfig(), 5, 4, np.random.default_rng(3))
-    g_est = draw_groups(LeadTrainConfig(observation="estimated"), 5, 4, np.random.default_rng(3))
-    assert g_true.amp_pos is None and g_est.amp_pos.shape == (4, 5) and g_est.motor_noise.shape == (4,)
-    np.testing.assert_array_equal(g_true.K, g_est.K)
-    np.testing.assert_array_equal(g_true.theta0, g_est.theta0)
-
-
-def test_chronos_train_refuses_the_retired_cem_lead_algorithm(tmp_path):
-    from chronos_py.cli.train import load_config
-
-    cfg = tmp_path / "lead.yaml"
-    cfg.write_text("algorithm: cem_lead\n")
-    with pytest.raises(ValueError, match="research/cem_lead.py"):
-        load_config(cfg)
-
-
-def test_training_groups_share_a_delay_with_individual_spread():
-    from chronos_py.policy.lead_trainer import draw_groups
-
-    cfg = LeadTrainConfig(delay_seconds=[0.0, 0.3], delay_spread_s=0.05)
-    g = draw_groups(cfg, 7, 50, np.random.default_rng(0))
-    spread = g.delay_steps.max(axis=1) - g.delay_steps.min(axis=1)
-    assert spread.max() <= 11 and g.delay_steps.max() <= 35 and g.delay_steps.min() >= 0
-    assert np.ptp(g.delay_steps.mean(axis=1)) > 15  # the groups' delays cover the range
-    indep = draw_groups(LeadTrainConfig(delay_spread_s=None), 7, 50, np.random.default_rng(0))
-    assert (indep.delay_steps.max(axis=1) - indep.delay_steps.min(axis=1)).mean() > 15
-
-
 SYNC_PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=1.0, response_time_s=2.0, warmup_s=1.0,
                          lead0=0.3, sync_gate=1.0, sync_low=0.3, sync_width=0.4, sync_time_s=0.5)
 
@@ -125,7 +75,7 @@ SYNC_PARAMS = LeadParams(gain=2.0, dither=0.2, dither_period_s=1.0, response_tim
 def _save_sync(tmp_path, params=SYNC_PARAMS, kind="ca_lead_sync_v1", module=None):
     meta = build_metadata(kind=kind, dt=0.01, omega_bounds=(-15.0, 15.0), normalization="none",
                           training_config={"algorithm": "cem_lead"}, seed=1, name="sync",
-                          lead_params=params.to_dict())
+                          kind_fields={"lead_params": params.to_dict()})
     return save_policy(module if module is not None else LeadLaw(params.gain, gated=True), tmp_path / "sync.pt", meta)
 
 
@@ -175,34 +125,6 @@ def test_sync_gate_must_fit_the_kind_and_the_module_must_use_the_gate(tmp_path):
         load_policy(path)
 
 
-def test_outlier_groups_replace_one_member_and_keep_the_other_draws():
-    from chronos_py.policy.lead_trainer import draw_groups
-
-    plain = draw_groups(LeadTrainConfig(), 7, 200, np.random.default_rng(5))
-    out = draw_groups(LeadTrainConfig(outlier_probability=0.5, outlier_offset=[1.0, 3.0]), 7, 200,
-                      np.random.default_rng(5))
-    np.testing.assert_array_equal(plain.K, out.K)
-    np.testing.assert_array_equal(plain.delay_steps, out.delay_steps)
-    changed = (plain.means != out.means).sum(axis=1)
-    assert set(changed.tolist()) <= {0, 1} and 70 < changed.sum() < 130  # one member in about half
-    assert np.all(out.means[plain.means != out.means] >= 0.5)  # a slow person, never a reversed one
-    with pytest.raises(ValueError, match="outlier_probability"):
-        LeadTrainConfig.from_dict({"algorithm": "cem_lead", "outlier_probability": 1.5})
-
-
-def test_outlier_groups_can_be_a_tight_cluster_and_one_who_differs():
-    from chronos_py.policy.lead_trainer import draw_groups
-
-    cfg = LeadTrainConfig(outlier_probability=1.0, outlier_offset=[2.0, 2.5], outlier_cluster_spread=[0.1, 0.2],
-                          omega_spread=[2.0, 3.0])
-    g = draw_groups(cfg, 7, 50, np.random.default_rng(8))
-    srt = np.sort(g.means, axis=1)
-    gaps = np.diff(srt, axis=1)
-    cluster_width = np.where(gaps[:, 0] > gaps[:, -1], srt[:, -1] - srt[:, 1], srt[:, -2] - srt[:, 0])
-    assert np.all(cluster_width <= 0.4 + 1e-9)  # six within 2 x 0.2 rad/s
-    assert np.all(np.maximum(gaps[:, 0], gaps[:, -1]) >= 2.0 - 0.2 - 1e-9)  # and one 2-2.5 from the centre
-
-
 def test_a_closed_gate_through_the_scripted_module_is_exactly_the_naive_avatar(tmp_path):
     """The TorchScript law runs in float32; with g = 0 the avatar must still be the naive avatar
     to the last bit (the bar compares it with the naive avatar)."""
@@ -220,3 +142,26 @@ def test_a_closed_gate_through_the_scripted_module_is_exactly_the_naive_avatar(t
     for _ in range(200):
         theta = wrap(theta + 0.01 * rng.uniform(3, 5, theta.shape))
         np.testing.assert_array_equal(ctrl.step(theta, obs, 0.01), naive.step(theta, obs, 0.01))
+
+
+def test_history_kind_loads_and_its_width_must_fit_the_module(tmp_path):
+    from chronos_py.policy.network import QNetwork
+
+    from retired_kinds import HistoryCAController
+
+    torch.manual_seed(0)
+    for name, H, in_dim in (("hist", 4, 12), ("hist_bad", 2, 12)):
+        meta = build_metadata(kind="ca_dqn_hist_v1", dt=0.01, omega_bounds=(-15.0, 15.0),
+                              normalization="degree", training_config={}, seed=0, name=name,
+                              input_contract={"history_length": H, "history_stride": 5})
+        path, _ = save_policy(QNetwork(in_dim), tmp_path / f"{name}.pt", meta)
+        if H * 3 != in_dim:
+            with pytest.raises(PolicyError, match="contradicts the module.*\\(B, 6\\)"):
+                load_policy(path)
+            continue
+        ctrl = load_policy(path).make_controller()
+        assert isinstance(ctrl, HistoryCAController)
+        ctrl.reset(2)
+        for _ in range(30):
+            om = ctrl.step(np.zeros((2, 4)), np.array([True, True, True, False]), 0.01)
+        assert om.shape == (2,) and ctrl.last_xi.shape == (2, 12)
