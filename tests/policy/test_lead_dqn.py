@@ -14,7 +14,8 @@ from chronos_py.core.simulation import simulate_group
 from chronos_py.policy.export import build_metadata, save_policy
 from chronos_py.policy.lead_dqn import (LEADS, N_ACTIONS, N_FEATURES, LeadDQNController,
                                         LeadDQNParams)
-from chronos_py.policy.lead_dqn_trainer import DuelingQ, LeadDQNConfig, sample_groups, train
+from chronos_py.policy.lead_dqn_trainer import (DuelingQ, FoldedQ, LeadDQNConfig, fold_dueling,
+                                                sample_groups, train)
 from chronos_py.policy.runtime import PolicyError, load_policy
 
 
@@ -137,6 +138,32 @@ def test_training_groups_are_seeded():
     np.testing.assert_array_equal(a.K, b.K)
     np.testing.assert_array_equal(a.delay_steps, b.delay_steps)
     assert a.K.shape == (4, 6, 6) and np.all(a.K[:, -1, :5] > 0)
+
+
+def test_the_strong_family_is_strongly_coupled_and_off_by_default():
+    """strong_probability: that share of the groups has the strong per-edge gain and wide spread;
+    at 0 (the default) the sampler draws exactly what it drew without the family."""
+    base = sample_groups(LeadDQNConfig(groups=64), 5, np.random.default_rng(4))
+    again = sample_groups(LeadDQNConfig(groups=64, strong_coupling=(5.0, 6.0)), 5, np.random.default_rng(4))
+    np.testing.assert_array_equal(base.K, again.K)
+    np.testing.assert_array_equal(base.omega, again.omega)
+    g = sample_groups(LeadDQNConfig(groups=64, strong_probability=0.5, strong_coupling=(3.0, 4.0)), 5,
+                      np.random.default_rng(4))
+    gain = g.K[:, -1, 0]
+    strong = (gain >= 3.0) & (gain <= 4.0)
+    assert 16 < strong.sum() < 48 and np.all(gain[~strong] <= 2.0)
+
+
+def test_the_exported_network_is_the_trained_one_with_its_head_folded(tmp_path):
+    torch.manual_seed(3)
+    net = DuelingQ().eval()
+    folded = fold_dueling(net)
+    assert isinstance(folded, FoldedQ) and not hasattr(folded, "advantage")
+    x = torch.randn(256, N_FEATURES)
+    with torch.no_grad():
+        torch.testing.assert_close(folded(x), net(x), atol=1e-5, rtol=0)
+    pol = load_policy(_save(tmp_path, folded, name="folded"))
+    np.testing.assert_allclose(pol.forward(x.numpy()), net(x).detach().numpy(), atol=1e-5)
 
 
 def test_tiny_training_is_deterministic():
