@@ -73,6 +73,12 @@ def bench_step(policy: str, steps: int) -> None:
     for name, t in (("naive avatar (baseline)", base), (f"{pol.name} ({pol.kind})", ca)):
         print(f"step, group of 5, {name}: p50 {np.percentile(t, 50):.1f} us, "
               f"p99 {np.percentile(t, 99):.1f} us, max {t.max():.0f} us")
+    every = int(round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / 0.01))
+    if every > 0:  # the lead kind decides every decision_s: those steps run the module
+        dec = (np.arange(1000, steps) % every) == 0
+        print(f"  of which decision steps ({dec.mean():.1%} of the steps): p50 "
+              f"{np.percentile(ca[dec], 50):.1f} us, p99 {np.percentile(ca[dec], 99):.1f} us; the "
+              f"other steps: p50 {np.percentile(ca[~dec], 50):.1f} us, p99 {np.percentile(ca[~dec], 99):.1f} us")
     p99 = np.percentile(ca, 99)
     print(f"ratio CA / naive: p50 {np.percentile(ca, 50) / np.percentile(base, 50):.2f}x, "
           f"p99 {p99 / np.percentile(base, 99):.2f}x; CA p99 {p99:.1f} us against the "
