@@ -7,14 +7,18 @@ and ``clock/ping/<pid>``, publishers on ``hand/<pid>``, ``answer/<pid>`` and ``c
 (``control`` is subscribed once and fanned out). The server therefore sees a browser participant
 as any other client; only the samples' ``device`` differs.
 
-What arrives from Zenoh (on Zenoh's threads) is turned into the page's small JSON frames and put
-into the page's outbox; the page's WebSocket task (in the console's event loop) sends them. Views
-are forwarded as the server wrote them, inside ``{"t":"v","m":...}`` (no decoding at 40 Hz). Server
+What arrives from Zenoh is turned into the page's small JSON frames and put into the page's
+outbox, right in Zenoh's own receiving thread (the callbacks are direct: a Python thread per
+subscriber, zenoh-python's default, would be five threads per page waking for every sample); the
+page's sender in the event loop (``PageLink.on_wake``) sends them. Views are forwarded as the
+server wrote them, inside ``{"t":"v","m":...}`` (as bytes, checked to be UTF-8, not decoded). Server
 times are turned into durations here (``rem_ms``), because a JavaScript number cannot hold
 Unix-epoch nanoseconds exactly; the clock pings are forwarded by ``seq`` only and their
 ``server_time_ns`` echoed from here into the pong, so the server's round-trip and offset
 measurement spans the WebSocket and the browser's own clock. What the pages send is published
-from one sender thread, so that a put waiting for the interpreter does not hold the event loop.
+from one sender thread when the bridge shares its process with the tick (``put_thread=True``), so
+that a put waiting for the interpreter does not hold the event loop; in its own process
+(:mod:`chronos_py.console.pages`) it puts directly.
 """
 
 from __future__ import annotations
@@ -41,6 +45,11 @@ OUTBOX = 256            # frames waiting for a page (the oldest go first when a 
 PINGS_KEPT = 32         # pings awaiting the page's pong
 
 
+def _direct(fn):
+    """A Zenoh callback run in Zenoh's receiving thread (no Python thread of its own)."""
+    return zenoh.handlers.Callback(fn, indirect=False)
+
+
 def _rem_ms(t_ns: int | None, now_ns: int) -> float | None:
     return None if t_ns is None else round((t_ns - now_ns) / 1e6, 1)
 
@@ -51,8 +60,9 @@ class PageLink:
     def __init__(self, bridge: "Bridge", pid: int, device: str, loop: asyncio.AbstractEventLoop):
         self.bridge, self.pid, self.device, self.loop = bridge, int(pid), device, loop
         self.instance = secrets.randbelow(2**53 - 2) + 1
-        self.outbox: deque[str] = deque(maxlen=OUTBOX)
+        self.outbox: deque[str | bytes] = deque(maxlen=OUTBOX)
         self.wake = asyncio.Event()
+        self.on_wake: Callable[[], None] = self.wake.set  # in the event loop, when frames are due
         self.pings: OrderedDict[int, int] = OrderedDict()
         self.accepted_once = False
         self._decls: list = []
@@ -63,11 +73,10 @@ class PageLink:
     def declare(self) -> None:
         z, s, pid = self.bridge.z, self.bridge.session, self.pid
         d = self._decls
-        d.append(z.declare_subscriber(keys.view(s, pid), self._on_view))
-        d.append(z.declare_subscriber(keys.prompt(s, pid), self._on_prompt))
-        d.append(z.declare_subscriber(keys.ack(s, pid), self._on_ack))
-        d.append(z.declare_subscriber(keys.status(s, pid), self._on_status))
-        d.append(z.declare_subscriber(keys.clock_ping(s, pid), self._on_ping))
+        for key, fn in ((keys.view(s, pid), self._on_view), (keys.prompt(s, pid), self._on_prompt),
+                        (keys.ack(s, pid), self._on_ack), (keys.status(s, pid), self._on_status),
+                        (keys.clock_ping(s, pid), self._on_ping)):
+            d.append(z.declare_subscriber(key, _direct(fn)))
         self._hand = z.declare_publisher(keys.hand(s, pid), express=True,
                                          congestion_control=zenoh.CongestionControl.BLOCK,
                                          priority=zenoh.Priority.INTERACTIVE_HIGH)
@@ -86,12 +95,18 @@ class PageLink:
                 pass
 
     # ------------------------------------------------------------------ to the page (any thread)
-    def push(self, frame: str) -> None:
+    def push(self, frame: str | bytes) -> None:
         self.outbox.append(frame)
         self.bridge.wake(self)
 
     def _on_view(self, sample) -> None:
-        self.push('{"t":"v","m":' + sample.payload.to_bytes().decode("utf-8", "replace") + "}")
+        m = sample.payload.to_bytes()
+        try:
+            m.decode("utf-8")
+        except UnicodeDecodeError:
+            self.bridge.count_server_error(WireError("malformed_json", str(sample.key_expr), "ViewMessage"))
+            return
+        self.push(b'{"t":"v","m":' + m + b"}")
 
     def _decoded(self, sample, model):
         try:
@@ -165,11 +180,12 @@ class Bridge:
 
     ``config_factory()``: a fresh ``zenoh.Config`` (client mode, connecting to the server's
     router, with the account allowed to act for the roster when the router authenticates);
-    ``now_ns``: the server's clock (durations sent to the pages are measured on it).
-    A context manager.
+    ``now_ns``: the server's clock (durations sent to the pages are measured on it);
+    ``put_thread``: publish from a sender thread (see the module docstring). A context manager.
     """
 
-    def __init__(self, session: str, config_factory: Callable[[], zenoh.Config], now_ns: Callable[[], int]):
+    def __init__(self, session: str, config_factory: Callable[[], zenoh.Config], now_ns: Callable[[], int],
+                 put_thread: bool = True):
         self.session = keys.check_session(session)
         self._config_factory, self.now_ns = config_factory, now_ns
         self.z: zenoh.Session | None = None
@@ -183,6 +199,7 @@ class Bridge:
         self._due_lock = threading.Lock()
         self._tx: queue.SimpleQueue = queue.SimpleQueue()
         self._tx_thread: threading.Thread | None = None
+        self.put_thread = bool(put_thread)
         self.tx_errors = 0
 
     def wake(self, link: PageLink) -> None:
@@ -200,19 +217,27 @@ class Bridge:
         with self._due_lock:
             due, self._due = self._due, set()
         for link in due:
-            link.wake.set()
+            link.on_wake()
 
     def open(self) -> "Bridge":
         self.z = zenoh.open(self._config_factory())
-        self._ctrl_sub = self.z.declare_subscriber(keys.control(self.session), self._on_control)
-        self._tx_thread = threading.Thread(target=self._tx_run, name="chronos-web-tx", daemon=True)
-        self._tx_thread.start()
+        self._ctrl_sub = self.z.declare_subscriber(keys.control(self.session), _direct(self._on_control))
+        if self.put_thread:
+            self._tx_thread = threading.Thread(target=self._tx_run, name="chronos-web-tx", daemon=True)
+            self._tx_thread.start()
         return self
 
     def put(self, publisher, payload: bytes) -> None:
         """Publish from the bridge's sender thread: a put can wait for the interpreter behind the
-        tick and Zenoh's threads, and the event loop must go on turning the pages' frames over."""
-        self._tx.put((publisher, payload))
+        tick and Zenoh's threads, and the event loop must go on turning the pages' frames over.
+        Without the sender thread: at once."""
+        if self._tx_thread is not None:
+            self._tx.put((publisher, payload))
+            return
+        try:
+            publisher.put(payload)
+        except Exception:  # noqa: BLE001 - undeclared meanwhile (the page left)
+            self.tx_errors += 1
 
     def _tx_run(self) -> None:
         while True:

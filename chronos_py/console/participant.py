@@ -70,6 +70,17 @@ _MESSAGES = {
 }
 
 
+REFUSED_CODE = 4403  # the WebSocket close code of a refused link
+
+
+def refusal_frame(kind: str) -> str:
+    return json.dumps({"t": "refused", "kind": kind, "message": _MESSAGES[kind]})
+
+
+def hello_frame(pid: int) -> str:
+    return json.dumps({"t": "hello", "participant": pid})
+
+
 def link_token(password: str, pid: int) -> str:
     """The link token of ``pid`` derived from its account's password: the same on every run with
     the same secrets file, whatever the session id (unique per run by default)."""
@@ -91,6 +102,13 @@ class Links:
                 self.tokens[pid] = link_token(secrets.for_participant(pid).password, pid)
             else:
                 self.tokens[pid] = _secrets.token_urlsafe(18)
+
+    @classmethod
+    def with_tokens(cls, tokens: dict[int, str], session: str, base_url: str = "") -> "Links":
+        """Links with these tokens (the pages' process gets the server's)."""
+        links = cls([], session, base_url=base_url)
+        links.roster, links.tokens = sorted(tokens), dict(tokens)
+        return links
 
     def check(self, raw_pid: str, token: str | None) -> tuple[int | None, str | None]:
         """(pid, None) for a good link, else (pid or None, refusal kind)."""
@@ -146,7 +164,10 @@ class ParticipantWeb:
                 WebSocketRoute("/p/{pid}/ws", self._ws)]
 
     def info(self) -> dict:
-        """Counters for the console's state."""
+        """Counters for the console's state (the pages' process's when the bridge runs there)."""
+        remote = getattr(self.bridge, "remote_info", None)
+        if remote is not None:
+            return remote()
         return {"pages": len(self.bridge.pages), "rejected": dict(self.counts.rejected),
                 "refused": dict(self.counts.refused)}
 
@@ -171,31 +192,35 @@ class ParticipantWeb:
         return Response(self.files[name], media_type=_FILES[name], headers=_HEADERS)
 
     # ------------------------------------------------------------------ websocket
-    async def _refuse(self, ws: WebSocket, kind: str, pid) -> None:
-        self.counts.refuse(kind, pid)
-        await ws.send_text(json.dumps({"t": "refused", "kind": kind, "message": _MESSAGES[kind]}))
-        await ws.close(code=4403)
-
-    async def _ws(self, ws: WebSocket) -> None:
-        await ws.accept()
-        pid, kind = self.links.check(ws.path_params["pid"], ws.query_params.get("token"))
+    async def admit(self, raw_pid: str, token: str | None, device: str | None):
+        """(link, pid, refusal kind): a page's link checked and, when good, attached to the bridge
+        (link None and the kind when refused, counted once here)."""
+        pid, kind = self.links.check(raw_pid, token)
         if kind is None and self.expired():
             kind = "expired"
         if kind is None and await asyncio.to_thread(self.bridge.held_elsewhere, pid):
             kind = "taken"
-        device = ws.query_params.get("device", "browser-mouse")
-        if device not in DEVICES:
-            device = "browser-mouse"
+        device = device if device in DEVICES else "browser-mouse"
         link = None
         if kind is None:
             link = await asyncio.to_thread(self.bridge.attach, pid, device, asyncio.get_running_loop())
             if link is None:
                 kind = "taken"
         if kind is not None:
-            await self._refuse(ws, kind, pid)
-            return
+            self.counts.refuse(kind, pid)
+            return None, pid, kind
         self.counts.pages += 1
-        await ws.send_text(json.dumps({"t": "hello", "participant": pid}))
+        return link, pid, None
+
+    async def _ws(self, ws: WebSocket) -> None:
+        await ws.accept()
+        link, pid, kind = await self.admit(ws.path_params["pid"], ws.query_params.get("token"),
+                                           ws.query_params.get("device"))
+        if link is None:
+            await ws.send_text(refusal_frame(kind))
+            await ws.close(code=REFUSED_CODE)
+            return
+        await ws.send_text(hello_frame(pid))
         tasks = [asyncio.ensure_future(self._send_loop(ws, link)),
                  asyncio.ensure_future(self._recv_loop(ws, link))]
         try:
@@ -212,8 +237,9 @@ class ParticipantWeb:
             # no timeout per send (a task per frame): a page that stops reading misses the
             # server's keepalive pings and is dropped by them; its outbox is bounded meanwhile
             while link.outbox:
+                f = link.outbox.popleft()
                 try:
-                    await ws.send_text(link.outbox.popleft())
+                    await ws.send_text(f if isinstance(f, str) else f.decode())
                 except Exception:  # noqa: BLE001 - gone
                     return
 

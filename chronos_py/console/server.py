@@ -92,12 +92,15 @@ class ConsoleServer:
                  desk: Any = None, now_ns: Callable[[], int], host: str = DEFAULT_HOST,
                  port: int = DEFAULT_PORT, token: str | None = None, ping_s: float = 5.0,
                  routes: list | None = None, max_connections: int = 64, ws_deflate: bool = True,
-                 tls: tuple[str, str] | None = None, **hub_kw):
+                 tls: tuple[str, str] | None = None, ws_handoff: Callable[[int, bytes], bool] | None = None,
+                 **hub_kw):
         self.host, self.port = host, int(port)
         self.routes = list(routes or [])  # more routes on the same server (the participant pages)
         self.max_connections = int(max_connections)
         self.ws_deflate = bool(ws_deflate)  # per-message deflate (off: small frames at 40 Hz)
         self.tls = tls  # (certificate file, key file): serve https / wss with uvicorn's TLS
+        # the pages' WebSockets go to another process (chronos_py.console.handoff); not over TLS
+        self.ws_handoff = ws_handoff if tls is None else None
         self.token = token or new_token()
         if status is None:
             status = (lambda: desk.status()) if desk is not None else (lambda: None)
@@ -163,10 +166,14 @@ class ConsoleServer:
         sock.setblocking(False)
         self._sock = sock
         self.port = sock.getsockname()[1]
+        http = "h11"
+        if self.ws_handoff is not None:
+            from chronos_py.console.handoff import handoff_protocol
+            http = handoff_protocol(self.ws_handoff)
         app = build_app(self.hub)
         app.router.routes.extend(self.routes)
         config = uvicorn.Config(app, log_level="warning", access_log=False,
-                                lifespan="off", ws=_WSProtocol, http="h11",
+                                lifespan="off", ws=_WSProtocol, http=http,
                                 ws_ping_interval=self.ping_s, ws_ping_timeout=self.ping_s,
                                 ws_max_size=65536, ws_per_message_deflate=self.ws_deflate, limit_concurrency=self.max_connections, timeout_keep_alive=5,
                                 timeout_graceful_shutdown=1,

@@ -2,9 +2,12 @@
 
 ``--web`` adds the participant pages to the console's server (same host and port; it needs the
 console) and prints one ``PARTICIPANT <pid> <url>`` line per participant after the ``CONSOLE``
-line; the console shows the same links. The bridge joins the server's router as a Zenoh client;
-with ``--secrets`` it logs in with the account acting for the whole roster (a ``multi`` account)
-and the link tokens are derived from the participants' accounts.
+line; the console shows the same links. The pages' WebSockets and their bridge run in a child
+process (:mod:`chronos_py.console.pages`), which gets each page's connection from the console's
+server; over uvicorn's own TLS (``--web-tls-cert``) they run in the server's process. The bridge
+joins the server's router as a Zenoh client; with ``--secrets`` it logs in with the account acting
+for the whole roster (a ``multi`` account) and the link tokens are derived from the participants'
+accounts.
 """
 
 from __future__ import annotations
@@ -66,7 +69,12 @@ def open_web(args, *, session: str, roster, endpoint: str, now_ns, secrets=None,
 
     links = Links(roster, session, secrets if secrets is not None and secrets.participants else None,
                   base_url=args.web_url or "")
-    bridge = Bridge(session, config, now_ns).open()
+    if getattr(args, "web_tls_cert", None):  # the TLS session lives in this process: so do the pages
+        bridge = Bridge(session, config, now_ns).open()
+    else:
+        from chronos_py.console.handoff import PagesProcess
+        bridge = PagesProcess(session=session, endpoint=endpoint, tokens=links.tokens, now_ns=now_ns,
+                              account=account, expired=expired).open()
     return ParticipantWeb(links, bridge, expired=expired)
 
 
@@ -78,7 +86,9 @@ def console_kw(web: ParticipantWeb | None, args=None) -> dict:
         return kw
     # no per-message deflate: compressing 40 small frames a second per page costs more CPU than
     # the bandwidth it saves
-    return {**kw, "routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster), "ws_deflate": False}
+    handoff = getattr(web.bridge, "handoff", None)
+    return {**kw, "routes": web.routes(), "max_connections": 64 + 2 * len(web.links.roster), "ws_deflate": False,
+            **({"ws_handoff": handoff} if handoff is not None else {})}
 
 
 def announce(web: ParticipantWeb | None, console, stream=None) -> None:
