@@ -8,10 +8,14 @@ and ``clock/ping/<pid>``, publishers on ``hand/<pid>``, ``answer/<pid>`` and ``c
 as any other client; only the samples' ``device`` differs.
 
 What arrives from Zenoh is turned into the page's small JSON frames and put into the page's
-outbox, right in Zenoh's own receiving thread (the callbacks are direct: a Python thread per
-subscriber, zenoh-python's default, would be five threads per page waking for every sample); the
-page's sender in the event loop (``PageLink.on_wake``) sends them. Views are forwarded as the
-server wrote them, inside ``{"t":"v","m":...}`` (as bytes, checked to be UTF-8, not decoded). Server
+outbox; the page's sender in the event loop (``PageLink.on_wake``) sends them. The views (one per
+page per tick) wait in a Zenoh channel each and are collected by one pump in the event loop, which
+polls every millisecond while a tick's views arrive and then sleeps until just before the next
+tick's (:meth:`Bridge._pump`): taking the interpreter from Zenoh's thread for every view costs
+several times what the view itself does. The rare messages (prompts, acks, admissions, pings,
+control) run their callbacks directly in Zenoh's receiving thread (not in a Python thread per
+subscriber, zenoh-python's default). Views are forwarded as the server wrote them, inside
+``{"t":"v","m":...}`` (as bytes, checked to be UTF-8, not decoded). Server
 times are turned into durations here (``rem_ms``), because a JavaScript number cannot hold
 Unix-epoch nanoseconds exactly; the clock pings are forwarded by ``seq`` only and their
 ``server_time_ns`` echoed from here into the pong, so the server's round-trip and offset
@@ -29,6 +33,7 @@ import logging
 import queue
 import secrets
 import threading
+import time
 from collections import Counter, OrderedDict, deque
 from typing import Callable
 
@@ -43,6 +48,14 @@ log = logging.getLogger("chronos.web")
 
 OUTBOX = 256            # frames waiting for a page (the oldest go first when a page stops reading)
 PINGS_KEPT = 32         # pings awaiting the page's pong
+PUT_COALESCE_S = 0.001  # the pages' puts wait at most this long to go out together
+VIEWS_KEPT = 64         # views waiting in a page's channel for the pump
+PUMP_S = 0.001          # the view pump's period while views arrive
+PUMP_QUIET_S = 0.003    # no view for this long: a tick's views are all in
+PUMP_EARLY_S = 0.003    # then asleep until this long before the next tick's are due
+PUMP_MAX_PERIOD_S = 0.1  # longer gaps between ticks' views are pauses, not the tick's period
+PUMP_IDLE_S = 0.2       # no view for this long (no trial): poll every PUMP_IDLE_POLL_S
+PUMP_IDLE_POLL_S = 0.005
 
 
 def _direct(fn):
@@ -66,28 +79,31 @@ class PageLink:
         self.pings: OrderedDict[int, int] = OrderedDict()
         self.accepted_once = False
         self._decls: list = []
-        self._hand = self._answer = self._pong = None
+        self._hand = self._answer = self._pong = self._views = None
         self.sent_hand = self.sent_answers = self.sent_pongs = 0
 
     # ------------------------------------------------------------------ zenoh (bridge thread)
     def declare(self) -> None:
         z, s, pid = self.bridge.z, self.bridge.session, self.pid
         d = self._decls
-        for key, fn in ((keys.view(s, pid), self._on_view), (keys.prompt(s, pid), self._on_prompt),
-                        (keys.ack(s, pid), self._on_ack), (keys.status(s, pid), self._on_status),
-                        (keys.clock_ping(s, pid), self._on_ping)):
+        self._views = z.declare_subscriber(keys.view(s, pid), zenoh.handlers.FifoChannel(VIEWS_KEPT))
+        d.append(self._views)
+        for key, fn in ((keys.prompt(s, pid), self._on_prompt), (keys.ack(s, pid), self._on_ack),
+                        (keys.status(s, pid), self._on_status), (keys.clock_ping(s, pid), self._on_ping)):
             d.append(z.declare_subscriber(key, _direct(fn)))
-        self._hand = z.declare_publisher(keys.hand(s, pid), express=True,
+        # not express, unlike a native client's: this one session carries every page's samples,
+        # and Zenoh batches the ones that come together instead of a network write each
+        self._hand = z.declare_publisher(keys.hand(s, pid), express=False,
                                          congestion_control=zenoh.CongestionControl.BLOCK,
                                          priority=zenoh.Priority.INTERACTIVE_HIGH)
         self._answer = z.declare_publisher(keys.answer(s, pid), congestion_control=zenoh.CongestionControl.BLOCK)
-        self._pong = z.declare_publisher(keys.clock_pong(s, pid), express=True)
+        self._pong = z.declare_publisher(keys.clock_pong(s, pid), express=False)
         d += [self._hand, self._answer, self._pong]
         d.append(z.liveliness().declare_token(keys.presence(s, pid)))  # last: the server admits on it
 
     def undeclare(self) -> None:
         decls, self._decls = self._decls, []
-        self._hand = self._answer = self._pong = None
+        self._hand = self._answer = self._pong = self._views = None
         for x in reversed(decls):  # the presence token first
             try:
                 x.undeclare()
@@ -99,14 +115,26 @@ class PageLink:
         self.outbox.append(frame)
         self.bridge.wake(self)
 
-    def _on_view(self, sample) -> None:
-        m = sample.payload.to_bytes()
+    def drain_views(self) -> int:
+        """Move the views waiting in the channel to the outbox (event loop); how many."""
+        sub, n = self._views, 0
+        if sub is None:
+            return 0
         try:
-            m.decode("utf-8")
-        except UnicodeDecodeError:
-            self.bridge.count_server_error(WireError("malformed_json", str(sample.key_expr), "ViewMessage"))
-            return
-        self.push(b'{"t":"v","m":' + m + b"}")
+            while (sample := sub.try_recv()) is not None:
+                m = sample.payload.to_bytes()
+                try:
+                    m.decode("utf-8")
+                except UnicodeDecodeError:
+                    self.bridge.count_server_error(WireError("malformed_json", str(sample.key_expr), "ViewMessage"))
+                    continue
+                self.outbox.append(b'{"t":"v","m":' + m + b"}")
+                n += 1
+        except Exception:  # noqa: BLE001 - undeclared meanwhile (the page left)
+            return n
+        if n:
+            self.on_wake()
+        return n
 
     def _decoded(self, sample, model):
         try:
@@ -153,12 +181,12 @@ class PageLink:
     # ------------------------------------------------------------------ from the page (event loop)
     def send_hand(self, msg: HandSample) -> None:
         if self._hand is not None:
-            self.bridge.put(self._hand, encode(msg))
+            self.bridge.put(self._hand, encode(msg), self.loop)
             self.sent_hand += 1
 
     def send_answer(self, msg: QuestionnaireAnswer) -> None:
         if self._answer is not None:
-            self.bridge.put(self._answer, encode(msg))
+            self.bridge.put(self._answer, encode(msg), self.loop)
             self.sent_answers += 1
 
     def pong(self, seq: int, rx_ns: int, tx_ns: int) -> ClockPong | None:
@@ -171,7 +199,7 @@ class PageLink:
 
     def send_pong(self, msg: ClockPong) -> None:
         if self._pong is not None:
-            self.bridge.put(self._pong, encode(msg))
+            self.bridge.put(self._pong, encode(msg), self.loop)
             self.sent_pongs += 1
 
 
@@ -200,6 +228,9 @@ class Bridge:
         self._tx: queue.SimpleQueue = queue.SimpleQueue()
         self._tx_thread: threading.Thread | None = None
         self.put_thread = bool(put_thread)
+        self._round: list = []  # puts waiting for the end of the event loop's round
+        self._pump_loop: asyncio.AbstractEventLoop | None = None
+        self._last_view = self._burst_at = self._period = 0.0
         self.tx_errors = 0
 
     def wake(self, link: PageLink) -> None:
@@ -227,17 +258,31 @@ class Bridge:
             self._tx_thread.start()
         return self
 
-    def put(self, publisher, payload: bytes) -> None:
+    def put(self, publisher, payload: bytes, loop: asyncio.AbstractEventLoop | None = None) -> None:
         """Publish from the bridge's sender thread: a put can wait for the interpreter behind the
         tick and Zenoh's threads, and the event loop must go on turning the pages' frames over.
-        Without the sender thread: at once."""
+        Without the sender thread, within :data:`PUT_COALESCE_S` in the event loop (``loop``, the
+        caller's): the samples the pages sent about together are then published back to back, and
+        Zenoh's sender wakes about once for them instead of once per sample."""
         if self._tx_thread is not None:
             self._tx.put((publisher, payload))
-            return
+        elif loop is None:
+            self._put_now(publisher, payload)
+        else:
+            if not self._round:
+                loop.call_later(PUT_COALESCE_S, self._flush_round)
+            self._round.append((publisher, payload))
+
+    def _put_now(self, publisher, payload: bytes) -> None:
         try:
             publisher.put(payload)
         except Exception:  # noqa: BLE001 - undeclared meanwhile (the page left)
             self.tx_errors += 1
+
+    def _flush_round(self) -> None:
+        batch, self._round = self._round, []
+        for publisher, payload in batch:
+            self._put_now(publisher, payload)
 
     def _tx_run(self) -> None:
         while True:
@@ -303,7 +348,42 @@ class Bridge:
                 self.pages.pop(pid, None)
             link.undeclare()
             raise
+        if loop is not None:
+            loop.call_soon_threadsafe(self._pump_start, loop)
         return link
+
+    def _pump_start(self, loop) -> None:
+        if self._pump_loop is None:
+            self._pump_loop = loop
+            self._pump()
+
+    def _pump(self) -> None:
+        """Collect the pages' views (event loop): every PUMP_S while a tick's views arrive, then
+        asleep until PUMP_EARLY_S before the next tick's are due (the tick's period is measured
+        between the first views of successive ticks, so any --tick-hz works; a wrong estimate
+        errs towards polling more, since a split burst makes the period look shorter)."""
+        with self._lock:
+            links = list(self.pages.values())
+        if not links or self.z is None:
+            self._pump_loop = None
+            return
+        now = time.monotonic()
+        if sum(link.drain_views() for link in links):
+            if now - self._last_view > PUMP_QUIET_S:  # the first views of a tick
+                iv = now - self._burst_at
+                if iv < PUMP_MAX_PERIOD_S:
+                    self._period = iv if self._period == 0.0 else 0.8 * self._period + 0.2 * iv
+                self._burst_at = now
+            self._last_view = now
+        gap = now - self._last_view
+        due = self._burst_at + self._period - PUMP_EARLY_S  # the next tick's views
+        if gap < PUMP_QUIET_S or (gap < PUMP_IDLE_S and now >= due):
+            delay = PUMP_S
+        elif gap < PUMP_IDLE_S:
+            delay = max(PUMP_S, due - now)
+        else:
+            delay = PUMP_IDLE_POLL_S
+        self._pump_loop.call_later(delay, self._pump)
 
     def detach(self, link: PageLink) -> None:
         with self._lock:

@@ -259,13 +259,23 @@ async def _serve(cfg: dict, ctl: socket.socket) -> None:
         bridge.close()
 
 
+def _loop_factory():
+    """uvloop's event loop when installed (its socket callbacks cost about half of asyncio's)."""
+    try:
+        import uvloop
+    except ImportError:
+        return None
+    return uvloop.new_event_loop
+
+
 def main() -> int:
     cfg = json.loads(sys.stdin.read())
     logging.basicConfig(level=int(cfg.get("log_level", logging.WARNING)),
                         format="%(asctime)s chronos-server %(levelname)s %(message)s")
     ctl = socket.socket(fileno=int(cfg["fd"]))
     try:
-        asyncio.run(_serve(cfg, ctl))
+        with asyncio.Runner(loop_factory=_loop_factory()) as runner:
+            runner.run(_serve(cfg, ctl))
     finally:
         ctl.close()
     return 0
