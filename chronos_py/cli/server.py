@@ -433,7 +433,8 @@ def _main(argv: list[str] | None) -> int:
                       f"(ns) / 1e9 {lsl.mapping.offset_s:+.6f}", flush=True)
             if synth_ids:
                 time.sleep(0.2)  # the router is listening once the session is open
-                synth = _spawn_synth(",".join(map(str, synth_ids)), endpoint, session, args)
+                # one id as a range: a bare number N means participants 1..N to chronos-synth
+                synth = _spawn_synth(",".join(f"{p}-{p}" for p in synth_ids), endpoint, session, args)
             from chronos_py.protocol.runner import SessionRun
             machine_sink = recorder  # the session machine's records: also LSL markers
             if lsl is not None:
