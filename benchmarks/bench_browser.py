@@ -211,6 +211,25 @@ def summarize(res: dict) -> list[dict]:
     return rows
 
 
+def markdown(rows: list[dict], sizes) -> str:
+    """The table of docs/performance.md: per size, native clients, then the browsers served by the
+    pages' process, then (with --in-process) by a bridge in the server's process."""
+    def cells(r, nat):
+        hz = "-" if r["hz_min"] is None else f"{r['hz_min']:.1f}"
+        return f"{r['cpu_pct'] / nat['cpu_pct']:.2f}× | {r['missed']} | {hz}"
+
+    out = ["| N | native: CPU | missed | min Hz | browsers: CPU (server + pages) | ratio | missed | min Hz "
+           "| in-process: CPU | ratio | missed | min Hz |", "|" + "---|" * 12]
+    for n in sizes:
+        by = {r["mode"]: r for r in rows if r["n"] == n}
+        nat, brw, inp = by["native"], by["browser"], by.get("in-process")
+        line = (f"| {n} | {nat['cpu_pct']:.1f} % | {nat['missed']} | {nat['hz_min']:.1f} | {brw['cpu_pct']:.1f} % "
+                f"({brw['server_cpu_pct']:.1f} + {brw['pages_cpu_pct']:.1f}) | {cells(brw, nat)} | ")
+        line += (f"{inp['cpu_pct']:.1f} % | {cells(inp, nat)} |" if inp else "- | - | - | - |")
+        out.append(line)
+    return "\n".join(out)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
     ap.add_argument("--sizes", nargs="+", type=int, default=[25, 50, 100])
@@ -218,6 +237,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=2, help="windows per mode, interleaved")
     ap.add_argument("--policy", default=None)
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--markdown", action="store_true", help="also print the table of docs/performance.md")
     ap.add_argument("--in-process", action="store_true",
                     help="also measure browsers served by a bridge in the server's process (as over uvicorn's TLS)")
     ap.add_argument("--browsers", nargs=2, default=None, help=argparse.SUPPRESS)
@@ -262,6 +282,8 @@ def main(argv=None) -> int:
                   f"tick p99 ratio {brw['proc_p99_ms'] / nat['proc_p99_ms']:.2f}; "
                   f"held at 40 Hz with 0 missed: {'yes' if ok else 'no'}")
     print(f"largest number of browser participants held at 40 Hz with 0 missed deadlines: {held}")
+    if args.markdown:
+        print(markdown(rows, args.sizes))
     return 0
 
 
