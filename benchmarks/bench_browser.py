@@ -142,7 +142,8 @@ def window(coord, pids, seconds: float, mode: str, port: int, spec: Path, pages_
     return out
 
 
-def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool = False) -> dict:
+def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool = False,
+             realtime: bool = False) -> dict:
     from chronos_py.console import ConsoleServer
     from chronos_py.console.bridge import Bridge
     from chronos_py.console.handoff import PagesProcess
@@ -153,7 +154,7 @@ def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool
     port = free_tcp_port()
     cfg = make_config("router", [f"tcp/127.0.0.1:{port}"], [], multicast_scouting=False)
     pids = list(range(1, n + 1))
-    coord = Coordinator(session=SESSION, zenoh_config=cfg, roster=set(pids), record_views=False)
+    coord = Coordinator(session=SESSION, zenoh_config=cfg, roster=set(pids), record_views=False, realtime=realtime)
     coord.preload_policy(policy)
     res = {"n": n, "windows": []}
     with coord, tempfile.TemporaryDirectory() as tmp:
@@ -238,6 +239,9 @@ def main(argv=None) -> int:
     ap.add_argument("--policy", default=None)
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--markdown", action="store_true", help="also print the table of docs/performance.md")
+    ap.add_argument("--realtime", action="store_true",
+                    help="the tick SCHED_FIFO, as chronos-server --realtime (other work on the machine then "
+                         "takes no deadlines; the bridge in the server's process still can, through the GIL)")
     ap.add_argument("--in-process", action="store_true",
                     help="also measure browsers served by a bridge in the server's process (as over uvicorn's TLS)")
     ap.add_argument("--browsers", nargs=2, default=None, help=argparse.SUPPRESS)
@@ -250,12 +254,13 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         policy = resolve_policy(args.policy, Path(tmp))
-        results = [run_size(n, args.seconds, args.repeats, policy, args.in_process) for n in args.sizes]
+        results = [run_size(n, args.seconds, args.repeats, policy, args.in_process, args.realtime)
+                   for n in args.sizes]
     rows = [r for res in results for r in summarize(res)]
     if args.json:
         print(json.dumps({"results": results, "rows": rows}, indent=1))
     print(f"load average (1 min) at the end: {os.getloadavg()[0]:.2f}; windows of {args.seconds:g} s, "
-          f"{args.repeats} per mode, interleaved; {os.cpu_count()} cores")
+          f"{args.repeats} per mode, interleaved; {os.cpu_count()} cores; realtime={args.realtime}")
     print(f"{'n':>4} {'clients':>10} {'present':>7} {'ticks':>6} {'missed':>6} {'proc p99':>9} "
           f"{'CPU':>7} {'server':>7} {'pages':>7} {'CPU/part.':>10} {'min Hz':>7}")
     for r in rows:

@@ -22,8 +22,10 @@ at 40 Hz, ``{"t":"answer","participant","question_id","choice","client_time_ns"}
 fault kinds (the server then validates it again as from any client). Rejected, counted per kind and logged once per kind:
 ``oversized`` (> :data:`MAX_FRAME` bytes), ``binary_frame``, ``malformed_json``, ``flood``
 (beyond the rate buckets), ``wrong_participant`` (not the link's), ``unknown_type``,
-``unknown_ping``, ``bad_device`` and the wire decode kinds. None of it reaches the tick: the
-bridge runs in the console's thread and the server's ingest sees only valid messages.
+``unknown_ping``, ``bad_device``, ``fragmented`` (pages' process only) and the wire decode kinds.
+None of it reaches the tick: the checks run where the WebSockets are served (the pages' process,
+:mod:`chronos_py.console.pages`; the console's thread over uvicorn's TLS) and the server's ingest
+sees only valid messages.
 """
 
 from __future__ import annotations
