@@ -260,7 +260,7 @@ async def _serve(cfg: dict, ctl: socket.socket) -> None:
 
 
 def _loop_factory():
-    """uvloop's event loop when installed (its socket callbacks cost about half of asyncio's)."""
+    """uvloop's event loop when installed (cheaper socket callbacks than asyncio's own loop)."""
     try:
         import uvloop
     except ImportError:
