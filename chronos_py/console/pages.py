@@ -23,7 +23,7 @@ from __future__ import annotations
 import asyncio
 import json
 import logging
-import os
+import signal
 import socket
 import sys
 import time
@@ -269,6 +269,9 @@ def _loop_factory():
 
 
 def main() -> int:
+    # Ctrl-C reaches the whole process group: the server decides when to stop, and this process
+    # ends when the server closes the control socket
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     cfg = json.loads(sys.stdin.read())
     logging.basicConfig(level=int(cfg.get("log_level", logging.WARNING)),
                         format="%(asctime)s chronos-server %(levelname)s %(message)s")
@@ -282,4 +285,5 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from chronos_py.cli.lifecycle import end_process
+    end_process(main())  # without finalizing the interpreter under Zenoh's native threads
