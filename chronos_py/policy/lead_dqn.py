@@ -70,11 +70,6 @@ class LeadDQNParams:
     watch_s: float = 60.0           # s at which the 'watched' feature saturates at 1
     naive_pole_rate: float = 30.0   # 1/s, the naive frequency filter (DESIGN §1.5)
     leads: tuple = LEADS
-    # the decision rule the exported module applies to its Q-values (reward units): a lead is
-    # chosen only when its Q exceeds Q(naive) by decision_margin, and a change of regime only
-    # when it beats the current one by switch_margin; 0 and 0 are the greedy choice
-    decision_margin: float = 0.0
-    switch_margin: float = 0.0
     estimator: dict = field(default_factory=lambda: dict(ESTIMATOR_DEFAULTS))
 
     def to_dict(self) -> dict:
@@ -98,10 +93,6 @@ class LeadDQNParams:
             v = float(getattr(self, name))
             if not np.isfinite(v) or v <= 0:
                 raise ValueError(f"lead_dqn_params.{name} must be > 0, got {v}")
-        for name in ("decision_margin", "switch_margin"):
-            v = float(getattr(self, name))
-            if not np.isfinite(v) or v < 0:
-                raise ValueError(f"lead_dqn_params.{name} must be >= 0, got {v}")
         self.estimator_params()  # raises on bad estimator fields
         return self
 

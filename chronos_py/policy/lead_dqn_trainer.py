@@ -133,48 +133,6 @@ def fold_dueling(net: DuelingQ) -> FoldedQ:
     return out.eval()
 
 
-class MarginQ(nn.Module):
-    """The exported decision rule: the Q network's values as scores whose first maximum is the
-    regime, ``Q - decision_margin`` for every lead and ``+ switch_margin`` for the current regime
-    (the observation's one-hot). A lead is chosen only when it beats the naive avatar by the
-    margin: with six lead estimates against one naive one, the greedy maximum of noisy Q-values
-    leans to a lead where none pays. Margins in reward units; both 0 is the greedy choice."""
-
-    def __init__(self, q: nn.Module, decision_margin: float = 0.0, switch_margin: float = 0.0,
-                 n_actions: int = N_ACTIONS, n_features: int = N_FEATURES):
-        super().__init__()
-        self.q = q
-        offset = torch.full((1, n_actions), -float(decision_margin))
-        offset[0, 0] = 0.0
-        self.register_buffer("offset", offset)
-        self.register_buffer("decision_margin", torch.tensor([float(decision_margin)]))
-        self.register_buffer("switch_margin", torch.tensor([float(switch_margin)]))
-        self.regime0 = n_features - n_actions
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.q(x) + self.offset + self.switch_margin * x[:, self.regime0:]
-
-
-def with_margins(folded: nn.Module, params: LeadDQNParams) -> nn.Module:
-    """``folded`` behind the decision rule of ``params`` (:class:`MarginQ`), or itself when both
-    margins are 0 (the greedy choice, the same file as before the rule existed)."""
-    if params.decision_margin == 0 and params.switch_margin == 0:
-        return folded
-    return MarginQ(folded, params.decision_margin, params.switch_margin).eval()
-
-
-def folded_from_module(module) -> FoldedQ:
-    """A :class:`FoldedQ` with the weights of an exported lead module (folded, with or without
-    :class:`MarginQ`): re-export of the same network under another decision rule."""
-    sd = {k[2:] if k.startswith("q.l") or k.startswith("q.q") else k: v
-          for k, v in module.state_dict().items()
-          if k not in ("offset", "decision_margin", "switch_margin")}
-    h = (sd["l1.weight"].shape[0], sd["l2.weight"].shape[0])
-    out = FoldedQ(sd["l1.weight"].shape[1], sd["q.weight"].shape[0], h)
-    out.load_state_dict(sd)
-    return out.eval()
-
-
 # ---- groups ------------------------------------------------------------------------------------
 @dataclass
 class GroupBatch:
@@ -413,8 +371,8 @@ def config_from_dict(raw: dict) -> LeadDQNConfig:
 
 
 def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
-    """Write ``out`` (.pt, the scripted network, its dueling head folded: :func:`fold_dueling`,
-    behind the params' decision margins: :func:`with_margins`) and its metadata JSON (kind ``ca_dqn_lead_v1``)."""
+    """Write ``out`` (.pt, the scripted network, its dueling head folded: :func:`fold_dueling`)
+    and its metadata JSON (kind ``ca_dqn_lead_v1``)."""
     from chronos_py.core.avatars import OMEGA_BOUNDS
 
     from .export import build_metadata, save_policy
@@ -431,27 +389,5 @@ def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
                           normalization="none", training_config=cfg.to_dict(), seed=cfg.seed,
                           name=out.stem, training_summary=summary,
                           lead_dqn_params=cfg.controller_params().to_dict())
-    save_policy(with_margins(fold_dueling(res.module), cfg.controller_params()), out, meta)
-    return out
-
-
-def export_with_margins(src: str | Path, out: str | Path, decision_margin: float,
-                        switch_margin: float = 0.0) -> Path:
-    """Re-export the lead policy ``src`` (.pt with its .json) to ``out`` with the same network
-    behind another decision rule: the margins go to ``lead_dqn_params`` and to the training
-    config's ``params`` (a retraining exports the same rule); ``evaluation`` is cleared (measure
-    it again)."""
-    import json
-
-    from .export import git_commit, metadata_path, save_policy
-
-    src, out = Path(src), Path(out)
-    meta = json.loads(metadata_path(src).read_text())
-    net = folded_from_module(torch.jit.load(str(src), map_location="cpu"))
-    margins = {"decision_margin": float(decision_margin), "switch_margin": float(switch_margin)}
-    params = LeadDQNParams.from_dict({**meta["lead_dqn_params"], **margins})
-    meta["lead_dqn_params"] = params.to_dict()
-    meta["training_config"]["params"] = {**meta["training_config"].get("params", {}), **margins}
-    meta["name"], meta["git_commit"], meta["evaluation"] = out.stem, git_commit(), None
-    save_policy(with_margins(net, params), out, meta)
+    save_policy(fold_dueling(res.module), out, meta)
     return out

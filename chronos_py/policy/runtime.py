@@ -248,29 +248,8 @@ def load_policy(path: str | Path, threads: int | None = 1) -> Policy:
                  f"a {pol.kind} policy must give ({pol.output_dim},)")
     if is_law_kind(pol.kind):
         _check_law_module(pol)
-    if pol.kind == KIND_DQN_LEAD:
-        _check_margins(pol)
     check_controller(pol.make_controller())
     return pol
-
-
-def module_margins(module) -> tuple[float, float]:
-    """(decision_margin, switch_margin) a lead module applies (its buffers); (0, 0) for a module
-    without them (the greedy choice)."""
-    try:
-        return float(module.decision_margin[0]), float(module.switch_margin[0])
-    except (AttributeError, RuntimeError, IndexError):
-        return 0.0, 0.0
-
-
-def _check_margins(pol: Policy) -> None:
-    """The lead module's decision rule must be the metadata's (``lead_dqn_params``; 0 when absent)."""
-    params = pol.metadata["lead_dqn_params"]
-    for name, got in zip(("decision_margin", "switch_margin"), module_margins(pol.module)):
-        want = float(params.get(name, 0.0))
-        if abs(got - want) > 1e-6:
-            _fail(pol.path, f"the metadata contradicts the module: lead_dqn_params.{name} is "
-                            f"{want:g}, the module applies {got:g}")
 
 
 def _check_law_module(pol: Policy) -> None:
