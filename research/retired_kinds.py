@@ -22,12 +22,11 @@ docs/notes/policies-retired.md):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from chronos_py.core.avatars import (ACTIONS, OMEGA_BOUNDS, QFunction, apply_action, ca_observation,
-                                     greedy_actions)
+from chronos_py.core.avatars import CAController
 from chronos_py.core.controller import Capability
 from chronos_py.core.lead import LeadParams, LeadSeekingController
 from chronos_py.policy.env import KIND_HISTORY, HistoryFeatures
@@ -38,48 +37,29 @@ KIND_LEAD_SYNC = "ca_lead_sync_v1"
 
 
 @dataclass
-class HistoryCAController:
-    """A CA on the ca_dqn_hist_v1 contract, an AvatarController like ``CAController`` (one
-    observation mask (n,) for the batch: no ``ROW_MASKS``)."""
+class HistoryCAController(CAController):
+    """A CA on the ca_dqn_hist_v1 contract: ``CAController`` whose Q function sees the history of
+    states (one observation mask (n,) for the batch: no ``ROW_MASKS``)."""
 
     capabilities = frozenset({Capability.FEATURES, Capability.Q_VALUES})
-    q_function: QFunction
-    history_length: int
-    history_stride: int
-    actions: np.ndarray = field(default_factory=lambda: ACTIONS.copy())
-    bounds: tuple[float, float] = OMEGA_BOUNDS
-    initial_omega: float = 0.0
-    omega_a: np.ndarray = field(default_factory=lambda: np.zeros(1))
-    last_action: np.ndarray | None = None
-    last_q: np.ndarray | None = None
-    last_xi: np.ndarray | None = None
+    history_length: int = 1
+    history_stride: int = 1
 
     def __post_init__(self) -> None:
         self._hist = HistoryFeatures(self.history_length, self.history_stride)
 
     def reset(self, batch: int) -> None:
-        self.omega_a = np.full(batch, float(self.initial_omega))
-        self.last_action = self.last_q = self.last_xi = None
+        super().reset(batch)
         self._hist.reset(batch)
 
-    def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
-        others = theta[:, :-1]
-        obs = np.asarray(observed, dtype=bool)[: others.shape[1]]
-        xi = ca_observation(theta[:, -1], others, obs, self.omega_a)
-        feats = self._hist.push(xi)
-        q = np.asarray(self.q_function(feats))
-        a = greedy_actions(q)
-        if not obs.any():
-            a = np.full(len(a), int(np.argmin(np.abs(self.actions))))
-        self.omega_a = apply_action(self.omega_a, self.actions[a], self.bounds)
-        self.last_action, self.last_q, self.last_xi = a, q, feats
-        return self.omega_a
+    def features(self, xi: np.ndarray) -> np.ndarray:
+        return self._hist.push(xi)
 
 
 def _history_controller(module, actions, bounds, contract, initial_omega, meta):
-    return HistoryCAController(module, int(contract["history_length"]), int(contract["history_stride"]),
-                               actions=np.asarray(actions, float).copy(), bounds=bounds,
-                               initial_omega=initial_omega)
+    return HistoryCAController(module, actions=np.asarray(actions, float).copy(), bounds=bounds,
+                               initial_omega=initial_omega, history_length=int(contract["history_length"]),
+                               history_stride=int(contract["history_stride"]))
 
 
 def _lead_params(meta: dict) -> LeadParams:
