@@ -52,7 +52,7 @@ class HistoryCAController(CAController):
         super().reset(batch)
         self._hist.reset(batch)
 
-    def features(self, xi: np.ndarray) -> np.ndarray:
+    def q_input(self, xi: np.ndarray) -> np.ndarray:
         return self._hist.push(xi)
 
 

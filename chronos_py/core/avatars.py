@@ -130,7 +130,7 @@ class CAController:
         self.omega_a = np.full(batch, float(self.initial_omega))
         self.last_action = self.last_q = self.last_xi = None
 
-    def features(self, xi: np.ndarray) -> np.ndarray:
+    def q_input(self, xi: np.ndarray) -> np.ndarray:
         """The Q function's input from this step's state ``xi`` (B, 3): ``xi`` itself (a
         contract with more inputs, e.g. a history of states, overrides this)."""
         return xi
@@ -138,7 +138,7 @@ class CAController:
     def step(self, theta: np.ndarray, observed: np.ndarray, dt: float) -> np.ndarray:
         others = theta[:, :-1]
         obs = np.asarray(observed, dtype=bool)[..., : others.shape[1]]  # (n-1,) or (B, n-1)
-        xi = self.features(ca_observation(theta[:, -1], others, obs, self.omega_a))
+        xi = self.q_input(ca_observation(theta[:, -1], others, obs, self.omega_a))
         q = np.asarray(self.q_function(xi))
         a = greedy_actions(q)
         if obs.ndim == 2:  # per-group masks: groups observing nobody hold their frequency
