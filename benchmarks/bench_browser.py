@@ -143,7 +143,7 @@ def window(coord, pids, seconds: float, mode: str, port: int, spec: Path, pages_
 
 
 def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool = False,
-             realtime: bool = False) -> dict:
+             realtime: bool = False, floor: bool = False) -> dict:
     from chronos_py.console import ConsoleServer
     from chronos_py.console.bridge import Bridge
     from chronos_py.console.handoff import PagesProcess
@@ -191,6 +191,11 @@ def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool
             pages.close()
             if inner is not None:
                 inner.close()
+    if floor:  # the same participants' sockets served with nothing but their system calls
+        sys.path.insert(0, str(HERE))
+        from bench_socket_floor import measure_floor
+
+        res["floor"] = [measure_floor(n, seconds) for _ in range(repeats)]
     return res
 
 
@@ -209,6 +214,10 @@ def summarize(res: dict) -> list[dict]:
                      "pages_cpu_pct": float(np.median([w["pages_cpu_pct"] for w in ws])),
                      "cpu_ms_pp": float(np.median([w["cpu_ms_per_participant_s"] for w in ws])),
                      "hz_min": min(hz) if hz else None})
+    if res.get("floor"):
+        rows.append({"n": res["n"], "mode": "floor",
+                     "cpu_pct": float(np.median([f["cpu_pct"] for f in res["floor"]])),
+                     "cpu_ms_pp": float(np.median([f["cpu_ms_per_participant_s"] for f in res["floor"]]))})
     return rows
 
 
@@ -219,14 +228,19 @@ def markdown(rows: list[dict], sizes) -> str:
         hz = "-" if r["hz_min"] is None else f"{r['hz_min']:.1f}"
         return f"{r['cpu_pct'] / nat['cpu_pct']:.2f}× | {r['missed']} | {hz}"
 
+    has_floor = any(r["mode"] == "floor" for r in rows)
     out = ["| N | native: CPU | missed | min Hz | browsers: CPU (server + pages) | ratio | missed | min Hz "
-           "| in-process: CPU | ratio | missed | min Hz |", "|" + "---|" * 12]
+           "| in-process: CPU | ratio | missed | min Hz |" + (" socket floor: CPU | least ratio |" if has_floor else ""),
+           "|" + "---|" * (14 if has_floor else 12)]
     for n in sizes:
         by = {r["mode"]: r for r in rows if r["n"] == n}
         nat, brw, inp = by["native"], by["browser"], by.get("in-process")
         line = (f"| {n} | {nat['cpu_pct']:.1f} % | {nat['missed']} | {nat['hz_min']:.1f} | {brw['cpu_pct']:.1f} % "
                 f"({brw['server_cpu_pct']:.1f} + {brw['pages_cpu_pct']:.1f}) | {cells(brw, nat)} | ")
         line += (f"{inp['cpu_pct']:.1f} % | {cells(inp, nat)} |" if inp else "- | - | - | - |")
+        flo = by.get("floor")
+        if flo:
+            line += f" {flo['cpu_pct']:.1f} % | {(brw['server_cpu_pct'] + flo['cpu_pct']) / nat['cpu_pct']:.2f}× |"
         out.append(line)
     return "\n".join(out)
 
@@ -244,6 +258,9 @@ def main(argv=None) -> int:
                          "takes no deadlines; the bridge in the server's process still can, through the GIL)")
     ap.add_argument("--in-process", action="store_true",
                     help="also measure browsers served by a bridge in the server's process (as over uvicorn's TLS)")
+    ap.add_argument("--floor", action="store_true",
+                    help="also measure the socket floor (bench_socket_floor.py) per size: the least a process "
+                         "holding the participants' sockets costs, and so the least browser / native ratio")
     ap.add_argument("--browsers", nargs=2, default=None, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.browsers:
@@ -254,7 +271,7 @@ def main(argv=None) -> int:
 
     with tempfile.TemporaryDirectory() as tmp:
         policy = resolve_policy(args.policy, Path(tmp))
-        results = [run_size(n, args.seconds, args.repeats, policy, args.in_process, args.realtime)
+        results = [run_size(n, args.seconds, args.repeats, policy, args.in_process, args.realtime, args.floor)
                    for n in args.sizes]
     rows = [r for res in results for r in summarize(res)]
     if args.json:
@@ -264,6 +281,8 @@ def main(argv=None) -> int:
     print(f"{'n':>4} {'clients':>10} {'present':>7} {'ticks':>6} {'missed':>6} {'proc p99':>9} "
           f"{'CPU':>7} {'server':>7} {'pages':>7} {'CPU/part.':>10} {'min Hz':>7}")
     for r in rows:
+        if r["mode"] == "floor":
+            continue
         hz = "-" if r["hz_min"] is None else f"{r['hz_min']:.1f}"
         print(f"{r['n']:>4} {r['mode']:>10} {r['present']:>7} {r['ticks']:>6} {r['missed']:>6} "
               f"{r['proc_p99_ms']:>8.3f}m {r['cpu_pct']:>6.1f}% {r['server_cpu_pct']:>6.1f}% "
@@ -286,6 +305,12 @@ def main(argv=None) -> int:
                   f"{extra:.2f} ms of CPU per participant per second, {1000.0 * extra / 80:.0f} us per frame; "
                   f"tick p99 ratio {brw['proc_p99_ms'] / nat['proc_p99_ms']:.2f}; "
                   f"held at 40 Hz with 0 missed: {'yes' if ok else 'no'}")
+        if "floor" in by:
+            flo, brw = by["floor"], by["browser"]
+            print(f"n={n} socket floor: {flo['cpu_pct']:.1f} % of a core, {flo['cpu_ms_pp']:.2f} ms per participant "
+                  f"per second ({flo['cpu_pct'] / nat['cpu_pct']:.2f}× native); with the server's own share in "
+                  f"this mode the least ratio a bridge process can reach is "
+                  f"{(brw['server_cpu_pct'] + flo['cpu_pct']) / nat['cpu_pct']:.2f}×")
     print(f"largest number of browser participants held at 40 Hz with 0 missed deadlines: {held}")
     if args.markdown:
         print(markdown(rows, args.sizes))

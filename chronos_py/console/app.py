@@ -226,6 +226,33 @@ async def _json_body(request: Request) -> dict:
     return data
 
 
+def _desk(hub: Hub, what_fails: str):
+    """The session's operator desk; ApiError 409 ("... : ``what_fails``") when it has none."""
+    desk = hub.sources.desk
+    if desk is None:
+        raise ApiError(409, f"this session has no operator desk: {what_fails}")
+    return desk
+
+
+def _on_desk(what: str, call):
+    """``call()``'s result; the desk's refusal as ApiError 409, its ValueError (a bad value) as
+    422, each prefixed with ``what``."""
+    from chronos_py.protocol.operator import ControlRefused
+
+    try:
+        return call()
+    except ControlRefused as e:
+        raise ApiError(409, f"{what}: {e}") from None
+    except ValueError as e:
+        raise ApiError(422, f"{what}: {e}") from None
+
+
+def _refused(hub: Hub, e: ApiError) -> JSONResponse:
+    """The error response for ``e``, counted as a refusal (409) or a bad request."""
+    hub.counts["refused" if e.status == 409 else "bad_requests"] += 1
+    return _error(e.status, e.message)
+
+
 def parse_control(data: dict) -> tuple[str, str]:
     """Validate a control request body; (action, reason) or :class:`ApiError`."""
     extra = sorted(set(data) - {"action", "reason"})
@@ -315,19 +342,12 @@ def build_app(hub: Hub) -> Starlette:
             return r
         try:
             action, reason = parse_control(await _json_body(request))
-            desk = hub.sources.desk
-            if desk is None:
-                raise ApiError(409, "this session has no operator desk: controls do not apply")
-            from chronos_py.protocol.operator import ControlRefused, OperatorAction
-            try:
-                msg = desk.request(OperatorAction(action), reason, source="console")
-            except ControlRefused as e:
-                raise ApiError(409, f"{action}: {e}") from None
-            except ValueError as e:
-                raise ApiError(422, f"{action}: {e}") from None
+            desk = _desk(hub, "controls do not apply")
+            from chronos_py.protocol.operator import OperatorAction
+
+            msg = _on_desk(action, lambda: desk.request(OperatorAction(action), reason, source="console"))
         except ApiError as e:
-            hub.counts["refused" if e.status == 409 else "bad_requests"] += 1
-            return _error(e.status, e.message)
+            return _refused(hub, e)
         return JSONResponse({"ok": True, "action": action, "message": msg}, headers=_HEADERS)
 
     async def api_participant(request: Request) -> Response:
@@ -342,20 +362,10 @@ def build_app(hub: Hub) -> Starlette:
             status = hub.sources.status()
             declared = tuple(status.participant_fields) if status is not None else None
             code, fields = parse_info(data, declared)
-            desk = hub.sources.desk
-            if desk is None:
-                raise ApiError(409, "this session has no operator desk: participant information "
-                                    "cannot be recorded")
-            from chronos_py.protocol.operator import ControlRefused
-            try:
-                desk.set_participant_info(pid, code, fields)
-            except ControlRefused as e:
-                raise ApiError(409, f"participant {pid}: {e}") from None
-            except ValueError as e:
-                raise ApiError(422, f"participant {pid}: {e}") from None
+            desk = _desk(hub, "participant information cannot be recorded")
+            _on_desk(f"participant {pid}", lambda: desk.set_participant_info(pid, code, fields))
         except ApiError as e:
-            hub.counts["refused" if e.status == 409 else "bad_requests"] += 1
-            return _error(e.status, e.message)
+            return _refused(hub, e)
         return JSONResponse({"ok": True, "id": pid, "subject_code": code, "fields": fields},
                             headers=_HEADERS)
 
