@@ -3,9 +3,13 @@
 Concurrent sessions on one machine: N real ``chronos-server`` processes at once, each a free
 session of 5 participants (ring, no avatar, recording to MCAP) at 40 Hz with its own 5 synthetic
 humans (``--synthetic 5``: one ``chronos-synth`` child each), every session under its own
-generated key prefix. By default each server embeds its own router on its own loopback port;
-``--mesh`` makes servers 2..N join server 1's router (``--connect``), so that every session's
-traffic goes through one router; ``--realtime`` runs the servers' tick threads with SCHED_FIFO.
+generated key prefix. Each server embeds its own router on its own loopback port, and its
+synthetic humans connect to it; ``--mesh`` makes the routers of servers 2..N also join server 1's
+(``--listen`` and ``--connect``, as docs/deployment.md's router mesh), so that every session's
+liveliness and routing state is shared by one mesh. (Servers 2..N with ``--connect`` alone would
+put every session's humans on server 1's router, which closes when server 1's session ends,
+before the later sessions end theirs.) ``--realtime`` runs the servers' tick threads with
+SCHED_FIFO.
 
 For each N, per process (each session's server, from its closing line): ticks, missed deadlines
 (over the whole run, and during its trial from the recording's /tick_stats), tick lateness p99, processing p50 / p99, hand samples accepted and rejected, and CPU seconds used
@@ -90,7 +94,7 @@ def run_sessions(n: int, trial_s: float, mesh: bool, workdir: Path, realtime: bo
         port = _free_port()
         net = ["--listen", f"tcp/127.0.0.1:{port}"]
         if mesh and first_ep is not None:
-            net = ["--connect", first_ep, "--cfg", "connect/timeout_ms:30000"]
+            net += ["--connect", first_ep, "--cfg", "connect/timeout_ms:30000"]
         cmd = [str(BIN / "chronos-server"), *net, "--no-multicast-scouting", "--participants", "5",
                "--synthetic", "5", "--synthetic-seed", str(k), "--countdown", "1", "--duration", str(trial_s),
                "--wait-timeout", "60", "--record", str(workdir / f"n{n}-s{k}")]
