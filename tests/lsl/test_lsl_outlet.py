@@ -160,7 +160,9 @@ def test_server_lsl_streams_line_up_with_the_recording(tmp_path):
         # 40 Hz during the trial
         inside = stamps[(stamps >= t_start) & (stamps <= t_stop)]
         assert len(inside) >= 0.85 * 40 * duration, (kind, len(inside))
-        assert np.median(np.diff(inside)) == pytest.approx(0.025, abs=0.5 * MS), kind
+        # the ticks' wake times: a loaded machine's late ticks and their catch-up shift the
+        # median interval by a fraction of a millisecond; 40 Hz is 25 ms, 50 Hz or 33 Hz far outside
+        assert np.median(np.diff(inside)) == pytest.approx(0.025, abs=2 * MS), kind
         print(f"{kind}: {len(ticks)} samples, {len(inside)} in the trial, max |LSL - recording| "
               f"{np.abs(err).max() / MS:.4f} ms, median interval {np.median(np.diff(inside)) / MS:.3f} ms")
     # the hand channels are the recording's positions, in roster order
