@@ -76,6 +76,7 @@ def test_lag_estimate_recovers_the_humans_reaction_delay(tau_s):
     assert ctrl.response_gain[0] == pytest.approx(G, rel=0.25)
 
 
+@pytest.mark.slow  # 150 s of simulated group; the estimator's own tests above stay fast
 def test_seeks_a_lead_when_the_humans_react_late():
     """Five weakly coupled humans who see everything 0.3 s late: the lead grows from 0 and the
     group ends more coherent than with the naive avatar (same noise)."""

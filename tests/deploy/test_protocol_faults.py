@@ -60,7 +60,7 @@ def _wait_trial_event(rec_dir: Path, server, pred, timeout=60.0) -> dict:
     raise AssertionError("trial event not seen")
 
 
-@pytest.mark.parametrize("loss", ["continue", "abort"])
+@pytest.mark.parametrize("loss", [pytest.param("continue", marks=pytest.mark.slow), "abort"])
 def test_participant_killed_mid_trial_follows_the_protocols_policy(tmp_path, loss):
     rec_dir = tmp_path / "rec"
     procs = []

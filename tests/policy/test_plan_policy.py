@@ -74,6 +74,7 @@ TINY = {"name": "tiny_plan", "seed": 3, "groups": 2, "episode_seconds": 12.0, "n
         "candidates": [{"margin": 0.003}, {"margin": 0.5}], "eval_seconds": 0}
 
 
+@pytest.mark.slow  # the planner is an opt-in kind; its module and loader are tested fast above
 def test_chronos_train_plan_writes_a_loadable_policy_with_its_validation(tmp_path, chronos_train):
     proc, out = chronos_train({"algorithm": "plan", **TINY})
     assert proc.returncode == 0, proc.stderr

@@ -88,6 +88,7 @@ def test_replay_bad_arguments(tmp_path, capsys):
 
 
 @pytest.mark.integration
+@pytest.mark.slow  # the SDK's own flush waits make it long
 def test_replay_to_an_absent_viewer_gives_up_with_a_message(short_recording):
     import socket
 

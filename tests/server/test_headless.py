@@ -48,7 +48,7 @@ def _server(avatar: str, policy: Path | None) -> tuple[float, str]:
     return float(m.group(1)), out.stdout
 
 
-@pytest.mark.parametrize("avatar", ["none", "ca", "ca_paper"])
+@pytest.mark.parametrize("avatar", ["none", pytest.param("ca", marks=pytest.mark.slow), "ca_paper"])
 def test_headless_r_net_matches_offline_simulation(avatar, tmp_path, tracking_policy):
     """``ca``: a hand-written tracking policy (dt = 25 ms); ``ca_paper``: the shipped paper-faithful
     DQN (trained at dt = 10 ms; here stepped at the tick, ``--avatar-integration tick``, on both
