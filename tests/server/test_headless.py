@@ -38,7 +38,10 @@ def _server(avatar: str, policy: Path | None) -> tuple[float, str]:
     cmd = [sys.executable, "-m", "chronos_py.cli.server", "--listen", "tcp/127.0.0.1:0",
            "--no-multicast-scouting", "--session", "headless", "--participants", "5", "--synthetic", "5",
            "--synthetic-profile", str(PROFILE), "--synthetic-seed", str(SEED), "--countdown", str(COUNTDOWN),
-           "--duration", str(TRIAL), "--avatar", avatar, "--avatar-integration", "tick"]
+           "--duration", str(TRIAL), "--avatar", avatar, "--avatar-integration", "tick",
+           # the tick SCHED_FIFO (where allowed; else a warning and normal scheduling), so that the
+           # other test workers' load does not take its deadlines: this compares the coupling path
+           "--realtime"]
     if policy is not None:
         cmd += ["--policy", str(policy)]
     out = subprocess.run(cmd, capture_output=True, text=True, timeout=90)
