@@ -192,8 +192,7 @@ def run_size(n: int, seconds: float, repeats: int, policy: str, in_process: bool
             if inner is not None:
                 inner.close()
     if floor:  # the same participants' sockets served with nothing but their system calls
-        sys.path.insert(0, str(HERE))
-        from bench_socket_floor import measure_floor
+        from bench_socket_floor import measure_floor  # beside this file: on the path as for bench_capacity
 
         res["floor"] = [measure_floor(n, seconds) for _ in range(repeats)]
     return res
