@@ -3,12 +3,21 @@
     .venv/bin/python benchmarks/bench_train.py                      # step latency + full training
     .venv/bin/python benchmarks/bench_train.py --iterations 10      # training extrapolated from 10
     .venv/bin/python benchmarks/bench_train.py --skip-training      # step latency only
+    .venv/bin/python benchmarks/bench_train.py --skip-training --paced-seconds 30  # and at 40 Hz
     .venv/bin/python benchmarks/bench_train.py --paper --episodes 50  # the paper's DQN (<= 5 min)
 
 Step latency: the default policy's controller (TorchScript, ``torch.set_num_threads(1)``) for one
 group of 5 humans in a ring with the avatar connected to all, 20 000 steps of 0.01 s on moving
 phases, each ``step`` call timed; the same-run baseline is the naive avatar stepped on the same
 phases. Prints p50 / p99 / max of both and the ratio.
+
+Paced (``--paced-seconds``, the server's situation): the same controllers stepped at 40 Hz with
+dt 0.025 s, the process sleeping between steps as the coordinator's tick does; the CA decides
+every 40th step. Baselines in the same run: the naive avatar's step half a period later, and one
+torch operation (``x + 1`` on a (1, 18) tensor) after the same pause, the least any TorchScript
+call costs once the process has slept. A step that is fast back to back can be several times
+slower after a pause (caches and branch predictors refilled), so this is the figure to read for the
+tick, the tight loop's for the arithmetic.
 
 Training: ``train`` of the default's YAML with the same settings, ``--iterations`` of them (all by
 default), with its progress bar; prints the wall time, the extrapolation to the YAML's iteration
@@ -73,7 +82,7 @@ def bench_step(policy: str, steps: int) -> None:
     for name, t in (("naive avatar (baseline)", base), (f"{pol.name} ({pol.kind})", ca)):
         print(f"step, group of 5, {name}: p50 {np.percentile(t, 50):.1f} us, "
               f"p99 {np.percentile(t, 99):.1f} us, max {t.max():.0f} us")
-    every = int(round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / 0.01))
+    every = round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / 0.01)
     if every > 0:  # the lead kind decides every decision_s: those steps run the module
         dec = (np.arange(1000, steps) % every) == 0
         print(f"  of which decision steps ({dec.mean():.1%} of the steps): p50 "
@@ -83,6 +92,81 @@ def bench_step(policy: str, steps: int) -> None:
     print(f"ratio CA / naive: p50 {np.percentile(ca, 50) / np.percentile(base, 50):.2f}x, "
           f"p99 {p99 / np.percentile(base, 99):.2f}x; CA p99 {p99:.1f} us against the "
           f"{STEP_BUDGET_US:.0f} us budget ({'within' if p99 <= STEP_BUDGET_US else 'OVER'})")
+
+
+def _pause_until(deadline_ns: int) -> None:
+    left = deadline_ns - time.monotonic_ns()
+    if left > 0:
+        time.sleep(left / 1e9)
+
+
+def bench_paced(policy: str, seconds: float, period_s: float = 0.025) -> dict:
+    """Time the steps at the server's rate (see the module's docstring); prints the figures and
+    returns them (us): ``{"ca", "naive", "torch_op", "decision", "other"}`` each ``(p50, p99)``,
+    and ``"steps"``, ``"decision_share"``."""
+    import torch
+
+    from chronos_py.core import graphs
+    from chronos_py.core.avatars import NaiveController
+    from chronos_py.core.controller import Capability, supports
+    from chronos_py.core.kuramoto import coupling_matrix
+    from chronos_py.policy.runtime import load_policy
+
+    torch.set_num_threads(1)
+    pol = load_policy(policy)
+    ctrl, naive = pol.make_controller(), NaiveController()
+    if supports(ctrl, Capability.COUPLING):
+        ctrl.bind_coupling(coupling_matrix(graphs.with_avatar(graphs.ring(5)), 0.25, "none"))
+    warm = 40
+    steps = warm + round(seconds / period_s)
+    rng = np.random.default_rng(0)
+    w = np.r_[rng.uniform(3.8, 4.6, 5), 4.2]
+    th0 = rng.uniform(-np.pi, np.pi, 6)
+    obs = np.r_[np.ones(5, bool), False]
+    ctrl.reset(1)
+    naive.reset(1)
+    x = torch.zeros((1, 18))
+    ca_us, nv_us, op_us = np.empty(steps), np.empty(steps), np.empty(steps)
+    period_ns = int(period_s * 1e9)
+    start = time.monotonic_ns() + period_ns
+    for k in range(steps):
+        th = np.angle(np.exp(1j * (th0 + period_s * w * k)))[None, :]
+        base = start + k * period_ns
+        _pause_until(base)
+        t = time.perf_counter_ns()
+        ctrl.step(th, obs, period_s)
+        ca_us[k] = time.perf_counter_ns() - t
+        _pause_until(base + period_ns // 3)
+        t = time.perf_counter_ns()
+        naive.step(th, obs, period_s)
+        nv_us[k] = time.perf_counter_ns() - t
+        _pause_until(base + 2 * period_ns // 3)
+        t = time.perf_counter_ns()
+        x + 1.0
+        op_us[k] = time.perf_counter_ns() - t
+    ca_us, nv_us, op_us = (a[warm:] / 1e3 for a in (ca_us, nv_us, op_us))
+
+    def pct(a):
+        return f"p50 {np.percentile(a, 50):.1f} us, p99 {np.percentile(a, 99):.1f} us"
+
+    print(f"paced at {1 / period_s:.0f} Hz, {len(ca_us)} steps of dt {period_s} s, sleeping between:")
+    print(f"  one torch op after the pause (floor of any TorchScript call): {pct(op_us)}")
+    print(f"  naive avatar (baseline): {pct(nv_us)}")
+    print(f"  {pol.name}: {pct(ca_us)}")
+    every = round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / period_s)
+    if every > 0:
+        dec = (np.arange(warm, steps) % every) == 0
+        print(f"  of which decision steps ({dec.mean():.1%}): {pct(ca_us[dec])}; the other steps: "
+              f"{pct(ca_us[~dec])}")
+    p99 = np.percentile(ca_us, 99)
+    print(f"  ratio CA / naive p99 {p99 / np.percentile(nv_us, 99):.2f}x; CA p99 {p99:.1f} us against "
+          f"the {STEP_BUDGET_US:.0f} us budget ({'within' if p99 <= STEP_BUDGET_US else 'OVER'}); "
+          f"the torch op alone: p50 {np.percentile(op_us, 50) / STEP_BUDGET_US:.2f} of the budget")
+    both = lambda a: (float(np.percentile(a, 50)), float(np.percentile(a, 99)))
+    out = {"steps": len(ca_us), "ca": both(ca_us), "naive": both(nv_us), "torch_op": both(op_us)}
+    if every > 0:
+        out.update(decision_share=float(dec.mean()), decision=both(ca_us[dec]), other=both(ca_us[~dec]))
+    return out
 
 
 def bench_training(config: str, iterations: int | None) -> None:
@@ -138,6 +222,8 @@ def main() -> int:
     ap.add_argument("--config", default=str(DEFAULT_YAML), help="training YAML (algorithm dqn_lead)")
     ap.add_argument("--iterations", type=int, default=None, help="train this many (default: all)")
     ap.add_argument("--steps", type=int, default=20000, help="timed avatar steps")
+    ap.add_argument("--paced-seconds", type=float, default=0.0,
+                    help="also step at 40 Hz for this long, sleeping between steps (the server's tick)")
     ap.add_argument("--skip-training", action="store_true")
     ap.add_argument("--paper", action="store_true", help="also the paper's DQN training")
     ap.add_argument("--episodes", type=int, default=500, help="with --paper: its episodes")
@@ -145,6 +231,8 @@ def main() -> int:
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} CPUs, "
           f"load avg {os.getloadavg()[0]:.2f}; python {sys.version.split()[0]}")
     bench_step(args.policy, args.steps)
+    if args.paced_seconds > 0:
+        bench_paced(args.policy, args.paced_seconds)
     if not args.skip_training:
         bench_training(args.config, args.iterations)
     if args.paper:
