@@ -12,7 +12,8 @@ phases, each ``step`` call timed; the same-run baseline is the naive avatar step
 phases. Prints p50 / p99 / max of both and the ratio.
 
 Paced (``--paced-seconds``, the server's situation): the same controllers stepped at 40 Hz with
-dt 0.025 s, the process sleeping between steps as the coordinator's tick does; the CA decides
+dt 0.025 s, the process sleeping between steps as the coordinator's tick does (its
+``TickPacer``: sleep, then spin the last 0.2 ms); the CA decides
 every 40th step. Baselines in the same run: the naive avatar's step half a period later, and one
 torch operation (``x + 1`` on a (1, 18) tensor) after the same pause, the least any TorchScript
 call costs once the process has slept. A step that is fast back to back can be several times
@@ -94,12 +95,6 @@ def bench_step(policy: str, steps: int) -> None:
           f"{STEP_BUDGET_US:.0f} us budget ({'within' if p99 <= STEP_BUDGET_US else 'OVER'})")
 
 
-def _pause_until(deadline_ns: int) -> None:
-    left = deadline_ns - time.monotonic_ns()
-    if left > 0:
-        time.sleep(left / 1e9)
-
-
 def bench_paced(policy: str, seconds: float, period_s: float = 0.025) -> dict:
     """Time the steps at the server's rate (see the module's docstring); prints the figures and
     returns them (us): ``{"ca", "naive", "torch_op", "decision", "other"}`` each ``(p50, p99)``,
@@ -111,6 +106,7 @@ def bench_paced(policy: str, seconds: float, period_s: float = 0.025) -> dict:
     from chronos_py.core.controller import Capability, supports
     from chronos_py.core.kuramoto import coupling_matrix
     from chronos_py.policy.runtime import load_policy
+    from chronos_py.server.clock import TickPacer
 
     torch.set_num_threads(1)
     pol = load_policy(policy)
@@ -127,20 +123,20 @@ def bench_paced(policy: str, seconds: float, period_s: float = 0.025) -> dict:
     naive.reset(1)
     x = torch.zeros((1, 18))
     ca_us, nv_us, op_us = np.empty(steps), np.empty(steps), np.empty(steps)
-    period_ns = int(period_s * 1e9)
-    start = time.monotonic_ns() + period_ns
+    pacer = TickPacer(1.0 / period_s)  # the coordinator's: sleeps, then spins the last 0.2 ms
+    period_ns = pacer.period_ns
     for k in range(steps):
         th = np.angle(np.exp(1j * (th0 + period_s * w * k)))[None, :]
-        base = start + k * period_ns
-        _pause_until(base)
+        base = pacer.deadline(k)
+        pacer.sleep_until(base)
         t = time.perf_counter_ns()
         ctrl.step(th, obs, period_s)
         ca_us[k] = time.perf_counter_ns() - t
-        _pause_until(base + period_ns // 3)
+        pacer.sleep_until(base + period_ns // 3)
         t = time.perf_counter_ns()
         naive.step(th, obs, period_s)
         nv_us[k] = time.perf_counter_ns() - t
-        _pause_until(base + 2 * period_ns // 3)
+        pacer.sleep_until(base + 2 * period_ns // 3)
         t = time.perf_counter_ns()
         x + 1.0
         op_us[k] = time.perf_counter_ns() - t
