@@ -1,8 +1,9 @@
-"""A browser participant across an emulated internet: headless Chromium reaches chronos-server
---web through a proxy delaying each direction by 25-75 ms (a round trip of 50-150 ms with
-jitter), with two synthetic humans and the default CA avatar; the session completes, the samples
-arrive at 40 Hz without bunching beyond the network's, and the recording holds the participant's
-round-trip times."""
+"""A browser participant across an emulated internet, with two synthetic humans and the default CA
+avatar: headless Chromium reaches chronos-server --web through a delay of 25-75 ms each way (a
+round trip of 50-150 ms with jitter), once through a TCP proxy that delays the byte stream, once
+from a network namespace whose link delays every IP packet (real kernel TCP on both ends, as
+under netem). The session completes, the samples arrive at 40 Hz without bunching beyond the
+network's, and the recording holds the participant's round-trip times."""
 
 from __future__ import annotations
 
@@ -10,7 +11,9 @@ import time
 
 import numpy as np
 import pytest
+from browser import ARGS
 from delay_proxy import DelayProxy
+from netns_delay import NetnsDelayLine, unavailable_reason
 from test_browser_session import _open, chromium
 from web_helpers import answer_if_asked, page_state, start_server, stop, wiggle
 
@@ -41,9 +44,49 @@ def test_browser_across_50_to_150_ms(tmp_path):
     finally:
         if proc.poll() is None:
             stop(proc)
+    _check(proc, err, final, errors, rec)
+    assert 25 <= min(delays) and max(delays) <= 75 and np.std(delays) > 10
+
+
+def test_browser_in_a_namespace_behind_a_delayed_link(tmp_path):
+    why = unavailable_reason()
+    if why is not None:
+        pytest.skip(why)
+    from playwright.sync_api import sync_playwright
+
+    rec = tmp_path / "rec"
+    with NetnsDelayLine(seed=4) as line:
+        proc, console, links = start_server(["--participants", "3", "--synthetic", "2-3", "--avatar", "ca",
+                                             "--duration", "12", "--countdown", "1", "--questionnaire",
+                                             "--record", str(rec), "--console", f"{line.host_addr}:0"], 3)
+        try:
+            assert f"//{line.host_addr}:" in links[1], links[1]  # the page is reached over the link only
+            chromium = line.wrapper("/usr/bin/chromium", tmp_path / "chromium-in-netns")
+            with sync_playwright() as pw:
+                browser = pw.chromium.launch(executable_path=str(chromium), args=ARGS)
+                try:
+                    page = _open(browser, links[1])
+                    t0 = time.monotonic()
+                    while proc.poll() is None and time.monotonic() - t0 < 90:
+                        wiggle(page, time.monotonic() - t0, phase=1.0)
+                        answer_if_asked(page, 0)
+                        time.sleep(0.05)
+                    final, errors = page_state(page), page.errors
+                finally:
+                    browser.close()
+            out, err = stop(proc, timeout=60)
+        finally:
+            if proc.poll() is None:
+                stop(proc)
+    _check(proc, err, final, errors, rec)
+    d = np.array(line.delays_ms)
+    assert line.packets > 1000 and 25 <= d.min() and d.max() <= 75 and d.std() > 10, (line.packets, d[:10])
+
+
+def _check(proc, err, final, errors, rec) -> None:
+    """The session completed in the browser; its samples at 40 Hz, unbunched; its round trips and answer recorded."""
     assert proc.returncode == 0, err[-3000:]
     assert final["screen"] == "end" and errors == [], (final, errors)
-    assert 25 <= min(delays) and max(delays) <= 75 and np.std(delays) > 10
     samples, rtts, answers = [], [], []
     for f in sorted(rec.rglob("*.mcap")):
         for topic, log_ns, m in iter_messages(f, topics=[keys.TOPIC_HAND, keys.TOPIC_LATENCY, keys.TOPIC_ANSWER]):
