@@ -56,9 +56,9 @@ def test_browser_in_a_namespace_behind_a_delayed_link(tmp_path):
 
     rec = tmp_path / "rec"
     with NetnsDelayLine(seed=4) as line:
-        proc, console, links = start_server(["--participants", "3", "--synthetic", "2-3", "--avatar", "ca",
-                                             "--duration", "12", "--countdown", "1", "--questionnaire",
-                                             "--record", str(rec), "--console", f"{line.host_addr}:0"], 3)
+        proc, _console, links = start_server(["--participants", "3", "--synthetic", "2-3", "--avatar", "ca",
+                                              "--duration", "12", "--countdown", "1", "--questionnaire",
+                                              "--record", str(rec), "--console", f"{line.host_addr}:0"], 3)
         try:
             assert f"//{line.host_addr}:" in links[1], links[1]  # the page is reached over the link only
             chromium = line.wrapper("/usr/bin/chromium", tmp_path / "chromium-in-netns")
@@ -74,7 +74,7 @@ def test_browser_in_a_namespace_behind_a_delayed_link(tmp_path):
                     final, errors = page_state(page), page.errors
                 finally:
                     browser.close()
-            out, err = stop(proc, timeout=60)
+            _out, err = stop(proc, timeout=60)
         finally:
             if proc.poll() is None:
                 stop(proc)
