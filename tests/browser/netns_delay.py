@@ -20,7 +20,6 @@ import ctypes
 import fcntl
 import json
 import os
-import shutil
 import signal
 import struct
 import subprocess
@@ -30,7 +29,10 @@ import time
 from collections import deque
 from pathlib import Path
 
-PREFIX = "chrd"
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "deploy"))
+import netns as _netns  # noqa: E402 - the deployment tests' namespaces: the same naming and clean-up
+from netns import _ip  # noqa: E402
+
 HOST_ADDR, NS_ADDR = "169.254.78.1", "169.254.78.2"
 
 _TUNSETIFF = 0x400454CA
@@ -38,31 +40,12 @@ _IFF_TUN, _IFF_NO_PI = 0x0001, 0x1000
 _CLONE_NEWNET = 0x40000000
 
 
-def _ip(*args: str, check: bool = True) -> subprocess.CompletedProcess:
-    return subprocess.run(["ip", *args], capture_output=True, text=True, check=check, timeout=20)
-
-
 def unavailable_reason() -> str | None:
     """None if the delay line can be made here, else a sentence saying why not."""
-    if os.geteuid() != 0:
-        return "a network namespace and TUN devices need root"
-    if shutil.which("ip") is None:
-        return "iproute2 'ip' is not installed (apt-get install iproute2)"
-    if not os.path.exists("/dev/net/tun"):
-        return "no /dev/net/tun (the kernel's TUN driver)"
-    name = f"{PREFIX}probe{os.getpid()}"
-    r = _ip("netns", "add", name, check=False)
-    if r.returncode != 0:
-        return f"cannot create a network namespace here: {r.stderr.strip()}"
-    _ip("netns", "del", name, check=False)
-    return None
-
-
-def _cleanup_stale() -> None:
-    for line in _ip("netns", "list", check=False).stdout.splitlines():
-        name = line.split()[0] if line.split() else ""
-        if name.startswith(PREFIX) and name[len(PREFIX):].isdigit() and not os.path.exists(f"/proc/{name[len(PREFIX):]}"):
-            _ip("netns", "del", name, check=False)
+    why = _netns.unavailable_reason()
+    if why is None and not os.path.exists("/dev/net/tun"):
+        why = "no /dev/net/tun (the kernel's TUN driver)"
+    return why
 
 
 class NetnsDelayLine:
@@ -74,8 +57,9 @@ class NetnsDelayLine:
         if not 0 <= low_ms <= high_ms:
             raise ValueError("need 0 <= low_ms <= high_ms")
         self.low_ms, self.high_ms, self.seed = float(low_ms), float(high_ms), int(seed)
-        self.name = f"{PREFIX}{os.getpid()}"
-        self.host_if, self.ns_if = f"{PREFIX}h{os.getpid()}"[:15], f"{PREFIX}n{os.getpid()}"[:15]
+        tag = f"{_netns.PREFIX}{os.getpid()}"
+        self.name = f"{tag}d"  # removed by netns.py's clean-up if this process dies with it
+        self.host_if, self.ns_if = f"{tag}h"[-15:], f"{tag}n"[-15:]
         self.host_addr, self.ns_addr = HOST_ADDR, NS_ADDR
         self.delays_ms: list[float] = []
         self.packets = 0
@@ -83,7 +67,7 @@ class NetnsDelayLine:
         self._made = False
 
     def __enter__(self) -> "NetnsDelayLine":
-        _cleanup_stale()
+        _netns._cleanup_stale()
         try:
             _ip("netns", "add", self.name)
             self._made = True

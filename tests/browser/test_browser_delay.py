@@ -32,13 +32,7 @@ def test_browser_across_50_to_150_ms(tmp_path):
     try:
         with DelayProxy(("127.0.0.1", port), seed=3) as proxy, chromium() as browser:
             link = links[1].replace(f":{port}/", f":{proxy.port}/")
-            page = _open(browser, link)
-            t0 = time.monotonic()
-            while proc.poll() is None and time.monotonic() - t0 < 90:
-                wiggle(page, time.monotonic() - t0, phase=1.0)
-                answer_if_asked(page, 0)
-                time.sleep(0.05)
-            final, errors = page_state(page), page.errors
+            final, errors = _play(_open(browser, link), proc)
             delays = list(proxy.delays_ms)
         out, err = stop(proc, timeout=60)
     finally:
@@ -65,13 +59,7 @@ def test_browser_in_a_namespace_behind_a_delayed_link(tmp_path):
             with sync_playwright() as pw:
                 browser = pw.chromium.launch(executable_path=str(chromium), args=ARGS)
                 try:
-                    page = _open(browser, links[1])
-                    t0 = time.monotonic()
-                    while proc.poll() is None and time.monotonic() - t0 < 90:
-                        wiggle(page, time.monotonic() - t0, phase=1.0)
-                        answer_if_asked(page, 0)
-                        time.sleep(0.05)
-                    final, errors = page_state(page), page.errors
+                    final, errors = _play(_open(browser, links[1]), proc)
                 finally:
                     browser.close()
             _out, err = stop(proc, timeout=60)
@@ -81,6 +69,16 @@ def test_browser_in_a_namespace_behind_a_delayed_link(tmp_path):
     _check(proc, err, final, errors, rec)
     d = np.array(line.delays_ms)
     assert line.packets > 1000 and 25 <= d.min() and d.max() <= 75 and d.std() > 10, (line.packets, d[:10])
+
+
+def _play(page, proc) -> tuple[dict, list]:
+    """Move the mouse and answer until the session ends; the page's last state and its errors."""
+    t0 = time.monotonic()
+    while proc.poll() is None and time.monotonic() - t0 < 90:
+        wiggle(page, time.monotonic() - t0, phase=1.0)
+        answer_if_asked(page, 0)
+        time.sleep(0.05)
+    return page_state(page), page.errors
 
 
 def _check(proc, err, final, errors, rec) -> None:

@@ -47,7 +47,7 @@ def _cleanup_stale() -> None:
     r = _ip("netns", "list", check=False)
     for line in r.stdout.splitlines():
         name = line.split()[0] if line.split() else ""
-        m = re.match(rf"^{PREFIX}(\d+)[sc]\d*$", name)
+        m = re.match(rf"^{PREFIX}(\d+)[scd]\d*$", name)  # d: tests/browser/netns_delay.py
         if m and not os.path.exists(f"/proc/{m.group(1)}"):
             _ip("netns", "del", name, check=False)
 
