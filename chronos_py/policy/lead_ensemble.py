@@ -167,9 +167,11 @@ def save_ensemble(heads, out: str | Path, meta: dict, pessimism: float) -> Path:
     out = Path(out)
     meta = copy.deepcopy(meta)
     meta["training_config"]["pessimism"] = float(pessimism)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # the heads first: whatever happens to the module's export, the training is kept
+    torch.save({"format": HEADS_FORMAT, "hidden": [heads[0].l1.out_features, heads[0].l2.out_features],
+                "heads": [h.state_dict() for h in heads], "metadata": meta}, heads_path(out))
     save_policy(ensemble_module(heads, pessimism), out, meta)
-    torch.save({"format": HEADS_FORMAT, "hidden": [heads[0].l1.out_features, heads[0].l2.out_features], "heads": [h.state_dict() for h in heads],
-                "metadata": meta}, heads_path(out))
     return out
 
 
