@@ -9,8 +9,8 @@ kind ``ca_dqn_lead_v1`` as before: float32 (B, 18) -> (B, 7)) returns the decisi
     score[naive]  = mean_k Q_k(naive)
     score[lead a] = mean_k Q_k(a) - pessimism * std_k(Q_k(a) - Q_k(naive))
 
-(std with the K - 1 divisor): with pessimism > 0 the controller's first maximum is naive unless a lead's
-advantage is large against the heads' disagreement about it. ``pessimism`` is a decision
+(std with the K - 1 divisor): with pessimism > 0 the controller's first maximum is naive unless
+a lead's advantage is large against the heads' disagreement about it. ``pessimism`` is a decision
 parameter only (training ignores it); the un-aggregated heads are kept beside the policy in
 ``<out>.heads.pt`` so that :func:`reexport` writes the same heads with another pessimism:
 
