@@ -13,9 +13,7 @@ greedy policy is unchanged while the group-to-group variance leaves the targets.
 ``grad_steps_per_iteration`` steps of double DQN (dueling head, Huber loss, target network copied
 every ``target_update`` steps) on a replay of past transitions. Seeded: numpy Generators spawned
 from ``seed`` for groups, noise and exploration; ``torch.manual_seed``; one torch thread.
-The literature groups are never trained on (they are the test). ``ensemble_heads`` > 1 trains
-that many independent heads instead and exports their pessimistic decision
-(:mod:`chronos_py.policy.lead_ensemble`); with 1 (the default) nothing of the above changes.
+The literature groups are never trained on (they are the test).
 """
 
 from __future__ import annotations
@@ -78,9 +76,6 @@ class LeadDQNConfig:
     lead_cost: float = 0.0                  # <r_net> charged per decision spent leading: the naive
     #                                         avatar unless a lead measurably pays
     store_every: int = 10                   # steps between reward samples
-    ensemble_heads: int = 1                 # > 1: that many independent Q heads (lead_ensemble)
-    pessimism: float = 0.0                  # ensemble only: a lead's score less this many standard
-    #                                         deviations of the heads' advantage (decision, not training)
     params: dict = field(default_factory=dict)  # LeadDQNParams fields
 
     def controller_params(self) -> LeadDQNParams:
@@ -88,8 +83,6 @@ class LeadDQNConfig:
 
     def to_dict(self) -> dict:
         d = asdict(self)
-        if self.ensemble_heads == 1 and self.pessimism == 0.0:  # a single network's record as before
-            del d["ensemble_heads"], d["pessimism"]
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
@@ -297,17 +290,10 @@ def train(cfg: LeadDQNConfig, progress: bool = True) -> TrainResult:
     torch.use_deterministic_algorithms(True)
     ss = np.random.SeedSequence(cfg.seed)
     g_rng, n_rng, x_rng, r_rng = (np.random.default_rng(s) for s in ss.spawn(4))
-    ens = None
-    if cfg.ensemble_heads > 1:
-        from .lead_ensemble import EnsembleLearner
-
-        ens = EnsembleLearner(cfg)
-        q = ens.behaviour
-    else:
-        q = DuelingQ(hidden=tuple(cfg.hidden))
-        q_t = DuelingQ(hidden=tuple(cfg.hidden))
-        q_t.load_state_dict(q.state_dict())
-        opt = torch.optim.Adam(q.parameters(), lr=cfg.lr)
+    q = DuelingQ(hidden=tuple(cfg.hidden))
+    q_t = DuelingQ(hidden=tuple(cfg.hidden))
+    q_t.load_state_dict(q.state_dict())
+    opt = torch.optim.Adam(q.parameters(), lr=cfg.lr)
     replay = Replay(cfg.replay_size, N_FEATURES, r_rng)
     bar = _bar(cfg.iterations, progress)
     t0 = time.perf_counter()
@@ -330,12 +316,6 @@ def train(cfg: LeadDQNConfig, progress: bool = True) -> TrainResult:
         losses = []
         if replay.n >= cfg.learning_starts:
             for _ in range(cfg.grad_steps_per_iteration):
-                if ens is not None:
-                    losses.append(ens.grad_step(replay))
-                    grad_steps += 1
-                    if grad_steps % cfg.target_update == 0:
-                        ens.update_targets()
-                    continue
                 s, aa, r, s2 = replay.sample(cfg.batch_size)
                 with torch.no_grad():
                     a2 = q(s2).argmax(dim=1, keepdim=True)
@@ -387,17 +367,12 @@ def config_from_dict(raw: dict) -> LeadDQNConfig:
     cfg.controller_params()  # validates the controller's parameters
     if cfg.iterations < 1 or cfg.groups < 1 or cfg.episode_seconds <= 0:
         raise ValueError("iterations and groups must be >= 1, episode_seconds > 0")
-    if not isinstance(cfg.ensemble_heads, int) or cfg.ensemble_heads < 1:
-        raise ValueError(f"ensemble_heads must be an integer >= 1, got {cfg.ensemble_heads!r}")
-    if not cfg.pessimism >= 0 or (cfg.ensemble_heads == 1 and cfg.pessimism != 0):
-        raise ValueError(f"pessimism must be >= 0, and 0 with a single head, got {cfg.pessimism!r}")
     return cfg
 
 
 def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
-    """Write ``out`` (.pt, the scripted network, its dueling head folded: :func:`fold_dueling`;
-    with ``ensemble_heads`` > 1 the heads' decision, :mod:`.lead_ensemble`, and the heads beside
-    it) and its metadata JSON (kind ``ca_dqn_lead_v1``)."""
+    """Write ``out`` (.pt, the scripted network, its dueling head folded: :func:`fold_dueling`)
+    and its metadata JSON (kind ``ca_dqn_lead_v1``)."""
     from chronos_py.core.avatars import OMEGA_BOUNDS
 
     from .export import build_metadata, save_policy
@@ -414,9 +389,5 @@ def export(res: TrainResult, cfg: LeadDQNConfig, out: str | Path) -> Path:
                           normalization="none", training_config=cfg.to_dict(), seed=cfg.seed,
                           name=out.stem, training_summary=summary,
                           lead_dqn_params=cfg.controller_params().to_dict())
-    if cfg.ensemble_heads > 1:
-        from .lead_ensemble import save_ensemble
-
-        return save_ensemble(list(res.module.heads), out, meta, cfg.pessimism)
     save_policy(fold_dueling(res.module), out, meta)
     return out
