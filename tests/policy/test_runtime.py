@@ -57,8 +57,12 @@ def test_controller_obeys_core_protocol(tmp_path):
     assert res.mean_r_net.shape == (4,)
 
 
-def test_a_retired_kind_is_unknown_to_the_package(tmp_path):
+def test_a_retired_kind_is_unknown_to_the_package(tmp_path, monkeypatch):
     """The retired kinds (research/retired_kinds.py registers them) are not read by the package."""
+    from chronos_py.policy import kinds
+
+    # the package alone: research/tests registers the retired kinds for its whole process
+    monkeypatch.setattr(kinds, "_REGISTERED", {})
     _, path, _ = _save(tmp_path, name="hist", in_dim=12)
     mp = path.with_suffix(".json")
     meta = json.loads(mp.read_text())
