@@ -63,7 +63,8 @@ def _main(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING,
                         format="%(asctime)s chronos-synth %(levelname)s %(message)s")
-    from chronos_py.clients.synth import SynthRunner, default_humans, humans_from_profile
+    from chronos_py.clients.synth import SynthRunner
+    from chronos_py.clients.synth_model import default_humans, humans_from_profile
     from chronos_py.server.trial import parse_participants
     from chronos_py.wire.zconfig import config_from_args
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from chronos_py.clients.synth import ViewArrays, view_arrays
+from chronos_py.clients.synth_model import ViewArrays, view_arrays
 from chronos_py.wire import BallSlot, HandSample, View, WireError, decode, encode
 from chronos_py.wire.codec import hand_payload, json_floats
 from chronos_py.wire.messages import TRIAL_STATES, X_LIMIT
@@ -96,7 +96,7 @@ def _block_payload(pid, m, xs, head=None, instr="move", seed=0):
 @settings(max_examples=200, deadline=None)
 @given(pid=st.integers(1, 9999), data=st.data(), m=st.integers(1, 120), instr=st.sampled_from(["move", "rest"]))
 def test_block_payloads_are_read_from_their_layout_exactly_as_the_model_reads_them(pid, data, m, instr):
-    from chronos_py.clients.synth import _block_view
+    from chronos_py.clients.synth_model import _block_view
 
     xs = data.draw(st.lists(positions, min_size=m + 1, max_size=m + 1))
     payload = _block_payload(pid, m, xs, instr=instr, seed=m)
@@ -131,7 +131,7 @@ def test_altered_block_payloads_are_refused_or_accepted_exactly_as_the_model(pay
 
 
 def test_the_layout_path_reads_a_two_hundred_ball_view():
-    from chronos_py.clients.synth import _block_view
+    from chronos_py.clients.synth_model import _block_view
 
     xs = np.random.default_rng(1).uniform(-5, 5, 201)
     payload = _block_payload(17, 200, xs, seed=2)

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from chronos_py.clients.synth import HumanParams, SyntheticHuman, default_humans, humans_from_profile
+from chronos_py.clients.synth_model import HumanParams, SyntheticHuman, default_humans, humans_from_profile
 from chronos_py.wire import BallSlot, View
 
 DT_NS = 25_000_000
@@ -64,7 +64,7 @@ def test_seeded_profiles():
 
 
 def test_batched_group_equals_individual_humans():
-    from chronos_py.clients.synth import SynthGroup
+    from chronos_py.clients.synth_model import SynthGroup
     params = {p: HumanParams(omega_mean=3.8 + 0.2 * p, jitter_std=0.3, coupling=1.5, theta0=0.3 * p,
                              reaction_delay_s=0.05 * p, reaction_delay_jitter_s=0.01, motor_noise_std=0.05)
               for p in (1, 2, 3)}

@@ -121,7 +121,7 @@ def offline_r_net(profile, seed: int, countdown_s: float, trial_s: float, batch:
     """
     import numpy as np
 
-    from chronos_py.clients.synth import humans_from_profile
+    from chronos_py.clients.synth_model import humans_from_profile
     from chronos_py.core import graphs, kuramoto
     from chronos_py.core.order import order_parameter
     from chronos_py.core.phase_estimation import estimate_phases

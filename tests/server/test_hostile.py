@@ -9,7 +9,8 @@ from collections import Counter
 import pytest
 import zenoh
 
-from chronos_py.clients.synth import SynthRunner, default_humans
+from chronos_py.clients.synth import SynthRunner
+from chronos_py.clients.synth_model import default_humans
 from chronos_py.server import Coordinator, TrialSpec
 from chronos_py.wire import keys
 

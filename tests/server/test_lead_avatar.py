@@ -3,7 +3,6 @@ regime and lag estimate it reached in one trial are where the next trial with th
 its input is recorded."""
 
 import math
-from collections import defaultdict
 
 import numpy as np
 import pytest
