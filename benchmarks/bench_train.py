@@ -14,9 +14,9 @@ phases. Prints p50 / p99 / max of both and the ratio.
 Paced (``--paced-seconds``, the server's situation): the same controllers stepped at 40 Hz with
 dt 0.025 s, the process sleeping between steps as the coordinator's tick does (its
 ``TickPacer``: sleep, then spin the last 0.2 ms); the CA decides
-every 40th step. Baselines in the same run: the naive avatar's step half a period later, and one
-torch operation (``x + 1`` on a (1, 18) tensor) after the same pause, the least any TorchScript
-call costs once the process has slept. A step that is fast back to back can be several times
+every 40th step. Baselines in the same run: the naive avatar's step a third of a period later, and
+one torch operation (``x + 1`` on a (1, 18) tensor) two thirds later, after the same kind of
+pause: the least any TorchScript call costs once the process has slept. A step that is fast back to back can be several times
 slower after a pause (caches and branch predictors refilled), so this is the figure to read for the
 tick, the tight loop's for the arithmetic.
 
@@ -52,6 +52,11 @@ def _phases(steps: int, n: int = 5, seed: int = 0) -> np.ndarray:
     return np.angle(np.exp(1j * th))[:, None, :]  # (steps, 1, n + 1)
 
 
+def _decision_every(ctrl, dt: float) -> int:
+    """Steps of ``dt`` between the module's decisions (the lead kind's ``decision_s``; 0: none)."""
+    return round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / dt)
+
+
 def _time_steps(ctrl, phases: np.ndarray, observed: np.ndarray) -> np.ndarray:
     ctrl.reset(1)
     out = np.empty(len(phases))
@@ -83,7 +88,7 @@ def bench_step(policy: str, steps: int) -> None:
     for name, t in (("naive avatar (baseline)", base), (f"{pol.name} ({pol.kind})", ca)):
         print(f"step, group of 5, {name}: p50 {np.percentile(t, 50):.1f} us, "
               f"p99 {np.percentile(t, 99):.1f} us, max {t.max():.0f} us")
-    every = round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / 0.01)
+    every = _decision_every(ctrl, 0.01)
     if every > 0:  # the lead kind decides every decision_s: those steps run the module
         dec = (np.arange(1000, steps) % every) == 0
         print(f"  of which decision steps ({dec.mean():.1%} of the steps): p50 "
@@ -149,7 +154,7 @@ def bench_paced(policy: str, seconds: float, period_s: float = 0.025) -> dict:
     print(f"  one torch op after the pause (floor of any TorchScript call): {pct(op_us)}")
     print(f"  naive avatar (baseline): {pct(nv_us)}")
     print(f"  {pol.name}: {pct(ca_us)}")
-    every = round(float(getattr(getattr(ctrl, "params", None), "decision_s", 0.0)) / period_s)
+    every = _decision_every(ctrl, period_s)
     if every > 0:
         dec = (np.arange(warm, steps) % every) == 0
         print(f"  of which decision steps ({dec.mean():.1%}): {pct(ca_us[dec])}; the other steps: "
