@@ -28,13 +28,12 @@ WARM_S = 1.0
 
 
 def _config(mode: str, endpoint: str):
-    import zenoh
+    """The project's own Zenoh config (as the server's router and the bridge's client get it)."""
+    from chronos_py.wire.zconfig import make_config
 
-    c = zenoh.Config()
-    c.insert_json5("mode", json.dumps(mode))
-    c.insert_json5(("listen" if mode == "router" else "connect") + "/endpoints", json.dumps([endpoint]))
-    c.insert_json5("scouting/multicast/enabled", "false")
-    return c
+    if mode == "router":
+        return make_config("router", listen=[endpoint], multicast_scouting=False)
+    return make_config("client", connect=[endpoint], multicast_scouting=False)
 
 
 def _router(endpoint: str, n: int, seconds: float, view_bytes: int) -> None:
