@@ -29,7 +29,12 @@ import torch
 from chronos_py.core import graphs
 from chronos_py.core.kuramoto import coupling_matrix
 from chronos_py.policy.lead_dqn import LEADS, N_ACTIONS
-from chronos_py.policy.lead_dqn_trainer import GroupBatch, LeadDQNConfig, run_episode, sample_groups
+from chronos_py.policy.lead_dqn_trainer import (
+    GroupBatch,
+    LeadDQNConfig,
+    run_episode,
+    sample_groups,
+)
 from chronos_py.studies.evaluate_policy import LITERATURE_GROUPS
 
 JITTER = 0.3

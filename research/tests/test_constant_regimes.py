@@ -3,9 +3,9 @@ tiny budget (run from the repository root: python -m pytest research/tests -q)."
 
 import numpy as np
 import torch
+from constant_regimes import BlockNoise, RowRegimes, markdown, regime_table
 
 from chronos_py.policy.lead_dqn import LEADS, N_ACTIONS
-from constant_regimes import BlockNoise, RowRegimes, markdown, regime_table
 
 
 def test_row_regimes_are_the_one_hot_of_each_rows_regime():
