@@ -50,6 +50,19 @@ run_tests() {
     exec "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 "$@"
 }
 
+# every test: the default run as above, then the slow ones with one worker per two cores
+# (CHRONOS_SLOW_WORKERS overrides). The slow tests are whole sessions, browsers, studies and
+# network namespaces that each load the machine and check their own real-time rates; beside
+# each other and the default run, on two cores, they starve one another and fail on timing.
+run_all_tests() {
+    local workers="${CHRONOS_TEST_WORKERS:-$(( $(nproc) * 2 ))}"
+    local slow_workers="${CHRONOS_SLOW_WORKERS:-$(( ($(nproc) + 1) / 2 ))}"
+    local rc=0
+    "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 -m "not slow" "$@" || rc=$?
+    "$PY" -m pytest -q -n "$slow_workers" --dist loadgroup --durations=20 -m slow "$@" || rc=$?
+    return "$rc"
+}
+
 verb="${1:-demo}"
 shift || true
 setup
@@ -69,7 +82,7 @@ case "$verb" in
         ;;
     test-all)
         ensure_chromium
-        run_tests "$@"
+        run_all_tests "$@"
         ;;
     *)
         echo "usage: ./run.sh [demo|test|test-all|setup] [args...]" >&2

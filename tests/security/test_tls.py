@@ -92,8 +92,10 @@ def test_mutual_tls_with_certificates_bound_to_accounts(tmp_path):
     port = free_tcp_port()
     ep = f"tls/127.0.0.1:{port}"
     rec_dir = tmp_path / "rec"
+    # a 9 s trial: the three clients below run one after another, and the last must still find the
+    # session running when each start-up takes seconds on a loaded machine
     server, _ = start_server(
-        ["--session", SESSION, "--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "6",
+        ["--session", SESSION, "--participants", "3", "--synthetic", "1-2", "--countdown", "0.5", "--duration", "9",
          "--wait-timeout", "4", "--record", str(rec_dir), "--secrets", str(sfile), "--listen", ep,
          "--tls-cert", str(ca.server_cert), "--tls-key", str(ca.server_key), "--tls-ca", str(ca.ca),
          "--tls-client-certs",

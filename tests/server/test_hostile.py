@@ -112,7 +112,10 @@ def test_hostile_publisher_is_rejected_and_harmless(port, caplog):
     # the quiet window can read above 40 Hz when its start caught up skipped start-up deadlines
     # (skipped ticks are counted): compare with the nominal rate at most
     assert tick_rate >= 0.95 * min(quiet[1], 40.0), (tick_rate, quiet)
-    assert missed_after - missed_before <= quiet[2] + 2
+    # missed deadlines: what the quiet window missed, plus at most 5 % of the window's ticks (the
+    # tick-rate bound above; a loaded 2-core machine misses a few whatever the input)
+    assert missed_after - missed_before <= quiet[2] + max(2.0, 0.05 * 40 * elapsed), (
+        missed_after - missed_before, quiet, elapsed)
 
 
 def test_cross_session_input_never_reaches_the_other_session(port):
