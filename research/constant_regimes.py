@@ -21,7 +21,7 @@ by never leading: choosing naive there is the whole task, not choosing a lead.
 from __future__ import annotations
 
 import argparse
-from dataclasses import replace
+from dataclasses import fields, replace
 
 import numpy as np
 import torch
@@ -63,26 +63,32 @@ class BlockNoise:
         return np.tile(self.rng.standard_normal((rows // self.blocks, n)), (self.blocks, 1))
 
 
+def lead_gains(cfg: LeadDQNConfig, g: GroupBatch, noise_rng: np.random.Generator, seed: int):
+    """Every lead of ``LEADS`` held for a whole run on every group of ``g`` (B groups), all in one
+    batch beside naive twins, the noise of group b the same under every lead. Returns
+    (d (len(LEADS), B): <r_net> lead - naive, naive <r_net> (B,))."""
+    leads, B = len(LEADS), len(g.omega)
+    tiled = GroupBatch(*(np.concatenate([getattr(g, f.name)] * leads) for f in fields(GroupBatch)))
+    actions = torch.arange(1, N_ACTIONS).repeat_interleave(B)
+    _, _, _, r_ca, r_nv = run_episode(cfg, tiled, RowRegimes(actions), 0.0, np.random.default_rng(seed),
+                                      BlockNoise(leads, noise_rng))
+    return (r_ca - r_nv).reshape(leads, B), r_nv[:B]
+
+
 def regime_table(seconds: float, reps: int, delays, seed: int) -> list[dict]:
     """Per group and delay: {group, delay_s, naive, d: [<r_net> lead k - naive for k in LEADS]}."""
-    leads = len(LEADS)
-    cfg = replace(LeadDQNConfig(), groups=leads * reps, episode_seconds=seconds)
-    actions = torch.arange(1, N_ACTIONS).repeat_interleave(reps)
+    cfg = replace(LeadDQNConfig(), episode_seconds=seconds)
     rows = []
     for gi, g in enumerate(LITERATURE_GROUPS):
         n = len(g.omega)
         K = coupling_matrix(graphs.with_avatar(graphs.ring(n)), g.edge_gain, "none")
-        B = leads * reps
         for tau in delays:
-            batch = GroupBatch(np.repeat(K[None], B, 0), np.repeat(np.asarray(g.omega)[None], B, 0),
-                               np.full(B, JITTER), np.full((B, n), int(round(tau / cfg.dt))),
-                               np.full((B, n + 1), np.pi / 2))
-            noise = BlockNoise(leads, np.random.default_rng([seed, gi]))
-            _, _, _, r_ca, r_nv = run_episode(cfg, batch, RowRegimes(actions), 0.0,
-                                              np.random.default_rng(seed), noise)
-            d = (r_ca - r_nv).reshape(leads, reps).mean(axis=1)
-            rows.append({"group": g.key, "delay_s": float(tau), "naive": float(r_nv[:reps].mean()),
-                         "d": [float(x) for x in d]})
+            batch = GroupBatch(np.repeat(K[None], reps, 0), np.repeat(np.asarray(g.omega)[None], reps, 0),
+                               np.full(reps, JITTER), np.full((reps, n), int(round(tau / cfg.dt))),
+                               np.full((reps, n + 1), np.pi / 2))
+            d, r_nv = lead_gains(cfg, batch, np.random.default_rng([seed, gi]), seed)
+            rows.append({"group": g.key, "delay_s": float(tau), "naive": float(r_nv.mean()),
+                         "d": [float(x) for x in d.mean(axis=1)]})
     return rows
 
 
@@ -101,15 +107,10 @@ def family_table(family: str, groups: int, seconds: float, delays, seed: int) ->
                       zero_delay_probability=0.0, delay_seconds=(tau, tau), delay_spread_s=0.0,
                       random_phase_probability=0.0, jitter_std=(JITTER, JITTER), **FAMILIES[family])
         g = sample_groups(cfg, 5, np.random.default_rng(seed))
-        d = []
-        for k in range(1, N_ACTIONS):
-            acts = torch.full((groups,), k, dtype=torch.int64)
-            _, _, _, r_ca, r_nv = run_episode(cfg, g, RowRegimes(acts), 0.0, np.random.default_rng(seed),
-                                              np.random.default_rng([seed, 1]))
-            d.append(r_ca - r_nv)
-        best = np.max(d, axis=0)
+        d, _ = lead_gains(cfg, g, np.random.default_rng([seed, 1]), seed)
+        best = d.max(axis=0)
         rows.append({"delay_s": float(tau), "share": float((best > 0.002).mean()),
-                     "mean_best": float(best.mean()), "d": np.asarray(d).tolist()})
+                     "mean_best": float(best.mean()), "d": d.tolist()})
     return rows
 
 
