@@ -45,22 +45,30 @@ ensure_chromium() {
 
 # pytest in parallel (pytest-xdist): workers default to twice the cores, since most tests wait
 # on subprocesses, sockets and real-time trials rather than compute; CHRONOS_TEST_WORKERS overrides.
+pytest_with() {  # pytest_with WORKERS [pytest args...]
+    local workers="$1"
+    shift
+    "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 "$@"
+}
+TEST_WORKERS="${CHRONOS_TEST_WORKERS:-$(( $(nproc) * 2 ))}"
+
 run_tests() {
-    local workers="${CHRONOS_TEST_WORKERS:-$(( $(nproc) * 2 ))}"
-    exec "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 "$@"
+    pytest_with "$TEST_WORKERS" "$@"
 }
 
 # every test: the default run as above, then the slow ones with one worker per two cores
 # (CHRONOS_SLOW_WORKERS overrides). The slow tests are whole sessions, browsers, studies and
 # network namespaces that each load the machine and check their own real-time rates; beside
 # each other and the default run, on two cores, they starve one another and fail on timing.
+# A phase that selects no test (pytest's 5) is not a failure while the other one ran tests.
 run_all_tests() {
-    local workers="${CHRONOS_TEST_WORKERS:-$(( $(nproc) * 2 ))}"
-    local slow_workers="${CHRONOS_SLOW_WORKERS:-$(( ($(nproc) + 1) / 2 ))}"
-    local rc=0
-    "$PY" -m pytest -q -n "$workers" --dist loadgroup --durations=20 -m "not slow" "$@" || rc=$?
-    "$PY" -m pytest -q -n "$slow_workers" --dist loadgroup --durations=20 -m slow "$@" || rc=$?
-    return "$rc"
+    local fast=0 slow=0
+    pytest_with "$TEST_WORKERS" -m "not slow" "$@" || fast=$?
+    pytest_with "${CHRONOS_SLOW_WORKERS:-$(( ($(nproc) + 1) / 2 ))}" -m slow "$@" || slow=$?
+    if [ "$fast" -eq 5 ] && [ "$slow" -eq 5 ]; then return 5; fi
+    [ "$fast" -eq 5 ] && fast=0
+    [ "$slow" -eq 5 ] && slow=0
+    return $(( fast != 0 ? fast : slow ))
 }
 
 verb="${1:-demo}"
